@@ -1,0 +1,316 @@
+"""The actor process for one robot cell: runs trials, spools and streams episodes, loads new parameters at
+episode boundaries, obeys Control messages and reports a heartbeat."""
+
+from __future__ import annotations
+
+import logging
+import queue
+import threading
+import time
+from collections import Counter, deque
+
+import cv2
+import numpy as np
+import rerun as rr
+import torch
+import zenoh
+
+from actor.config import ActorConfig
+from actor.episode import Trial, run_trial
+from actor.sender import EpisodeSender
+from actor.spool import Spool
+from hardware.cell import Cell, SceneInfo
+from hardware.factory import build_cell
+from shared import keys
+from shared.codec import WireError
+from shared.messages import (
+    CellState,
+    CellStatus,
+    Control,
+    ControlCommand,
+    PolicyParams,
+    RewardReply,
+    RewardRequest,
+    decode,
+    encode,
+)
+from shared.policy import DualPolicy
+from shared.viz import Recorder
+from shared.zenoh_session import open_session
+
+log = logging.getLogger("ltdom.actor")
+
+
+class ParamSlot:
+    """Holds the newest valid parameters received; the episode loop takes them at a boundary."""
+
+    def __init__(self) -> None:
+        self._lock = threading.Lock()
+        self._params: PolicyParams | None = None
+        self.rejected: Counter[str] = Counter()
+
+    def offer(self, payload: bytes) -> bool:
+        try:
+            params = decode(PolicyParams, payload)
+        except WireError as exc:
+            self.rejected[exc.reason] += 1
+            log.warning("rejected parameters: %s", exc)
+            return False
+        with self._lock:
+            if self._params is None or params.version > self._params.version:
+                self._params = params
+                return True
+        return False
+
+    def newest(self) -> PolicyParams | None:
+        with self._lock:
+            return self._params
+
+
+class Actor:
+    def __init__(self, cfg: ActorConfig, stop: threading.Event | None = None) -> None:
+        self.cfg = cfg
+        self.stop = stop or threading.Event()
+        self.params = ParamSlot()
+        self.controls: queue.Queue[Control] = queue.Queue()
+        self.state = CellState.STARTING
+        self.mode = cfg.mode
+        self.paused = False
+        self.last_error: str | None = None
+        self.rewards: deque[float] = deque(maxlen=100)
+        self.policy = DualPolicy(cfg.sac, seed=cfg.seed)
+        self.rejected: Counter[str] = Counter()
+        self.producer_done = threading.Event()
+        self.finished = threading.Event()
+        self.episodes_this_run = 0
+        self.rec = Recorder(f"cell-{cfg.cell_id}", cfg.recording_id, cfg.recording)
+
+    # --- Zenoh callbacks (run on Zenoh threads: keep them short) ------------------------------------------
+
+    def _on_params(self, sample: zenoh.Sample) -> None:
+        self.params.offer(sample.payload.to_bytes())
+
+    def _on_control(self, sample: zenoh.Sample) -> None:
+        try:
+            self.controls.put(decode(Control, sample.payload.to_bytes()))
+        except WireError as exc:
+            self.rejected[exc.reason] += 1
+            log.warning("rejected control message: %s", exc)
+
+    # --- parameters ---------------------------------------------------------------------------------------
+
+    def _fetch_latest(self, session: zenoh.Session) -> None:
+        for reply in session.get(keys.PARAMS_LATEST, timeout=self.cfg.params_wait_s):
+            if reply.ok is not None:
+                self.params.offer(reply.ok.payload.to_bytes())
+
+    def _swap_params(self) -> None:
+        newest = self.params.newest()
+        if newest is None or (self.policy.version is not None and newest.version <= self.policy.version):
+            return
+        try:
+            self.policy.load(newest)
+            log.info("cell %s now acts with parameters v%d", self.cfg.cell_id, newest.version)
+        except ValueError as exc:
+            self.rejected["bad_params"] += 1
+            self.last_error = str(exc)
+            log.error("cannot load parameters: %s", exc)
+
+    # --- control ------------------------------------------------------------------------------------------
+
+    def _apply_controls(self, cell: Cell) -> None:
+        while True:
+            try:
+                c = self.controls.get_nowait()
+            except queue.Empty:
+                return
+            log.info("cell %s: control %s %s", self.cfg.cell_id, c.command.value, c.reason)
+            if c.command is ControlCommand.PAUSE:
+                self.paused = True
+            elif c.command is ControlCommand.RESUME:
+                self.paused = False
+            elif c.command is ControlCommand.RESET:
+                self._reset(cell)
+            elif c.command is ControlCommand.MODE and c.mode is not None:
+                self.mode = c.mode
+
+    def _reset(self, cell: Cell) -> None:
+        self.state = CellState.RESETTING
+        cell.recycler.reset()
+
+    # --- reward -------------------------------------------------------------------------------------------
+
+    def _reward_fn(self, session: zenoh.Session):  # type: ignore[no-untyped-def]
+        def ask(
+            episode_id: str, scene: SceneInfo, reported: int | None, image: np.ndarray
+        ) -> RewardReply | None:
+            req = RewardRequest(
+                cell_id=self.cfg.cell_id,
+                episode_id=episode_id,
+                stack_id=scene.stack_id,
+                material=scene.material,
+                layer_index=scene.layer_index,
+                stack_layers=scene.stack_layers,
+                reported_layers=reported,
+                image=image,
+            )
+            try:
+                for reply in session.get(
+                    keys.reward(self.cfg.cell_id), payload=encode(req), timeout=self.cfg.reward_timeout_s
+                ):
+                    if reply.ok is None:
+                        continue
+                    try:
+                        rep = decode(RewardReply, reply.ok.payload.to_bytes())
+                    except WireError as exc:
+                        self.rejected[exc.reason] += 1
+                        continue
+                    if rep.episode_id == episode_id:
+                        return rep
+            except zenoh.ZError as exc:
+                log.warning("reward query failed: %s", exc)
+            log.warning("no reward for episode %s: stored with reward unknown", episode_id)
+            return None
+
+        return ask
+
+    # --- heartbeat ----------------------------------------------------------------------------------------
+
+    def status(self, spool: Spool) -> CellStatus:
+        return CellStatus(
+            cell_id=self.cfg.cell_id,
+            state=self.state,
+            mode=self.mode,
+            episodes_done=spool.next_seq(),
+            spool_pending=spool.pending_count(),
+            policy_version=self.policy.version,
+            success_rate=float(np.mean(self.rewards)) if self.rewards else None,
+            last_error=self.last_error,
+            sent_at=time.time(),
+        )
+
+    def _heartbeat(self, session: zenoh.Session, spool: Spool) -> None:
+        key = keys.cell_status(self.cfg.cell_id)
+        while not self.finished.is_set():
+            try:
+                session.put(key, encode(self.status(spool)))
+            except Exception as exc:  # a heartbeat must never kill the cell
+                log.warning("heartbeat failed: %s", exc)
+            self.finished.wait(self.cfg.heartbeat_s)
+
+    # --- main loop ----------------------------------------------------------------------------------------
+
+    def run(self) -> None:
+        torch.set_num_threads(self.cfg.torch_threads)
+        cid = self.cfg.cell_id
+        with open_session(self.cfg.zenoh) as session, Spool(self.cfg.spool_path) as spool:
+            subscribers = [
+                session.declare_subscriber(keys.PARAMS, self._on_params),
+                session.declare_subscriber(keys.control(cid), self._on_control),
+                session.declare_subscriber(keys.CONTROL_ALL, self._on_control),
+            ]
+            token = session.liveliness().declare_token(keys.alive(cid))
+            if spool.pending_count():
+                log.info(
+                    "cell %s: %d unacknowledged episodes in the spool, resending", cid, spool.pending_count()
+                )
+            self.sender = EpisodeSender(session, spool, cid, self.cfg.ack_timeout_s, self.cfg.drain_timeout_s)
+            sender = threading.Thread(
+                target=self.sender.run, args=(self.stop, self.producer_done), name="sender", daemon=True
+            )
+            beat = threading.Thread(
+                target=self._heartbeat, args=(session, spool), name="heartbeat", daemon=True
+            )
+            sender.start()
+            beat.start()
+            reward_fn = self._reward_fn(session)
+            try:
+                with build_cell(self.cfg.hardware, cid) as cell:
+                    self._loop(session, spool, cell, reward_fn)
+            except Exception as exc:
+                self.state = CellState.ERROR
+                self.last_error = f"{type(exc).__name__}: {exc}"
+                log.exception("cell %s failed", cid)
+                raise
+            finally:
+                self.producer_done.set()
+                self.sender.wake.set()
+                self.stop.set()
+                sender.join(timeout=self.cfg.drain_timeout_s + self.cfg.ack_timeout_s + 1)
+                if self.state is not CellState.ERROR:
+                    self.state = CellState.STOPPED
+                self.finished.set()
+                beat.join(timeout=2)
+                session.put(keys.cell_status(cid), encode(self.status(spool)))
+                token.undeclare()
+                for sub in subscribers:
+                    sub.undeclare()
+        self.rec.flush()
+
+    def _loop(self, session: zenoh.Session, spool: Spool, cell: Cell, reward_fn) -> None:  # type: ignore[no-untyped-def]
+        cid = self.cfg.cell_id
+        while not self.stop.is_set():
+            if self.cfg.max_episodes is not None and self.episodes_this_run >= self.cfg.max_episodes:
+                break
+            self._apply_controls(cell)
+            if self.paused:
+                self.state = CellState.PAUSED
+                self.stop.wait(0.1)
+                continue
+            self._swap_params()
+            if self.policy.version is None:
+                self.state = CellState.WAITING_PARAMS
+                self._fetch_latest(session)
+                continue
+            self.state = CellState.RUNNING
+            seq = spool.next_seq()
+            try:
+                trial = run_trial(
+                    cell, self.policy, cell_id=cid, seq=seq, mode=self.mode, reward_fn=reward_fn
+                )
+            except Exception as exc:
+                cell.safe_stop()
+                self.last_error = f"{type(exc).__name__}: {exc}"
+                self.rejected["aborted_episode"] += 1
+                log.warning(
+                    "cell %s: episode aborted, hand deflated and arm stopped: %s", cid, self.last_error
+                )
+                self.stop.wait(0.2)
+                continue
+            spool.add(trial.episode.episode_id, seq, encode(trial.episode))
+            self.sender.wake.set()
+            self.episodes_this_run += 1
+            if trial.episode.reward is not None:
+                self.rewards.append(trial.episode.reward)
+            self._log_trial(trial)
+            if trial.reset:
+                self._reset(cell)
+
+    def _log_trial(self, trial: Trial) -> None:
+        ep = trial.episode
+        base = f"cells/{ep.cell_id}"
+        rec = self.rec
+        rec.set_time("episode", sequence=ep.seq)
+        ok, jpg = cv2.imencode(
+            ".jpg", cv2.cvtColor(trial.before.color, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 70]
+        )
+        if ok:
+            rec.log(f"{base}/camera/color", rr.EncodedImage(contents=jpg.tobytes(), media_type="image/jpeg"))
+        rec.log(f"{base}/camera/slip", rr.Points2D([[trial.slip.u, trial.slip.v]], radii=6.0))
+        rec.log(f"{base}/vis/depth_crop", rr.DepthImage(ep.outer_obs.vis[0], meter=1000.0))
+        for finger, field in (("index", ep.outer_obs.ind), ("thumb", ep.outer_obs.thu)):
+            for ch, name in enumerate(("alpha", "beta", "gamma")):
+                rec.log(f"{base}/tactile/{finger}/{name}", rr.Image(field[ch]))
+        for i, name in enumerate(("f_alpha", "f_beta", "f_gamma", "m_alpha", "m_beta", "m_gamma")):
+            rec.scalar(f"{base}/ft/{name}", float(ep.outer_obs.pro[i]))
+        rec.scalar(f"{base}/outer/selection", float(ep.selection))
+        for i, name in enumerate(("x_mm", "z_mm", "theta_deg")):
+            rec.scalar(f"{base}/inner/{name}", float(ep.command[i]))
+        if ep.reward is not None:
+            rec.scalar(f"{base}/reward", ep.reward)
+        rec.scalar(f"{base}/policy_version", float(ep.policy_version))
+
+
+def main(cfg: ActorConfig, stop: threading.Event | None = None) -> None:
+    """Run one cell until stopped or ``max_episodes`` are done."""
+    Actor(cfg, stop).run()

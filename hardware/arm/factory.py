@@ -1,0 +1,21 @@
+"""Pick the Arm implementation from its config; real drivers are imported only inside their branch."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from hardware.arm.base import Arm, ArmConfig
+
+if TYPE_CHECKING:
+    from hardware.sim.world import SimWorld
+
+
+def make_arm(cfg: ArmConfig, world: SimWorld | None) -> Arm:
+    """Build the device; the sim needs the cell's shared SimWorld."""
+    if cfg.kind == "sim":
+        from hardware.arm.sim import SimArm
+
+        if world is None:
+            raise ValueError("a sim arm needs the cell's SimWorld")
+        return SimArm(cfg, world)
+    raise ValueError(f"unknown arm kind {cfg.kind!r}")

@@ -1,0 +1,78 @@
+"""Camera Protocol, pinhole intrinsics and the RGB-D frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal, Protocol, runtime_checkable
+
+import numpy as np
+
+from shared.config import StrictModel
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole model of the aligned colour/depth stream (OpenCV convention: pixel centres at integers)."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def deproject(self, u: float, v: float, depth_m: float) -> np.ndarray:
+        """Pixel (u, v) at depth (distance along the optical axis) -> point in the camera frame, metres."""
+        return np.array([(u - self.cx) * depth_m / self.fx, (v - self.cy) * depth_m / self.fy, depth_m])
+
+    def project(self, point_cam: np.ndarray) -> tuple[float, float]:
+        """Camera-frame point -> pixel (u, v); the point must lie in front of the camera."""
+        x, y, z = (float(c) for c in np.asarray(point_cam, dtype=np.float64).reshape(3))
+        if z <= 0.0:
+            raise ValueError(f"point behind the camera: z={z}")
+        return self.fx * x / z + self.cx, self.fy * y / z + self.cy
+
+
+@dataclass(frozen=True)
+class RGBDFrame:
+    """Aligned colour (uint8 HxWx3, BGR) and depth (float32 HxW metres along the optical axis) images."""
+
+    color: np.ndarray
+    depth: np.ndarray
+    intrinsics: Intrinsics
+    timestamp: float
+
+
+class CameraConfig(StrictModel):
+    """Wrist RGB-D camera driver selection and intrinsics."""
+
+    kind: Literal["sim"] = "sim"
+    """Which driver: sim (a RealSense driver is added later and imported lazily)."""
+    fx: float = 600.0
+    """Focal length in pixels along u."""
+    fy: float = 600.0
+    """Focal length in pixels along v."""
+    cx: float = 320.0
+    """Principal point u, pixels."""
+    cy: float = 240.0
+    """Principal point v, pixels."""
+    width: int = 640
+    """Image width, pixels."""
+    height: int = 480
+    """Image height, pixels."""
+    timeout_s: float = 1.0
+    """How long capture() waits for a frame before raising SensorTimeout."""
+
+    def intrinsics(self) -> Intrinsics:
+        return Intrinsics(self.fx, self.fy, self.cx, self.cy, self.width, self.height)
+
+
+@runtime_checkable
+class Camera(Protocol):
+    """Captures one aligned RGB-D frame; raises SensorTimeout when none arrives in time."""
+
+    intrinsics: Intrinsics
+
+    def capture(self) -> RGBDFrame: ...
+
+    def close(self) -> None: ...

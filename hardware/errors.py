@@ -1,0 +1,19 @@
+"""Hardware failures, typed so that the actor can tell a retryable glitch from a broken device."""
+
+from __future__ import annotations
+
+
+class HardwareError(RuntimeError):
+    """Any device failure; the cell's safety path catches this and leaves the hand deflated."""
+
+
+class SensorTimeout(HardwareError):
+    """A device gave no data within its timeout (camera frame, serial reply)."""
+
+
+class StaleData(HardwareError):
+    """The newest reading is older than the device's freshness limit, so it no longer describes the robot."""
+
+
+class InvalidReading(HardwareError):
+    """A reading arrived but is unusable (NaN, wrong shape), so it must not reach the policy."""

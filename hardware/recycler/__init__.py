@@ -1,0 +1,1 @@
+"""recycler devices: Protocol and config in base.py, simulated implementation in sim.py."""

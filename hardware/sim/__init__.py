@@ -1,0 +1,1 @@
+"""Surrogate physics shared by every simulated device of one cell."""

@@ -1,0 +1,36 @@
+"""Learner configuration."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from pydantic import Field
+
+from shared.config import SACConfig, StrictModel, ZenohConfig
+
+
+class LearnerConfig(StrictModel):
+    """Everything the learner process needs."""
+
+    zenoh: ZenohConfig = Field(default_factory=ZenohConfig)
+    """Zenoh session settings."""
+    data_dir: Path = Path("data/learner")
+    """Directory of the episode store (episodes.sqlite) and checkpoints."""
+    sac: SACConfig = Field(default_factory=SACConfig)
+    """SAC hyperparameters (paper Table S2)."""
+    publish_every_updates: int = Field(15, ge=1)
+    """Publish new PolicyParams after this many gradient updates."""
+    checkpoint_every_episodes: int = Field(50, ge=1)
+    """Write a checkpoint after this many newly stored episodes (and at shutdown)."""
+    max_batch: int = Field(64, ge=1, le=4096)
+    """Most episode queries committed in one transaction."""
+    heartbeat_s: float = Field(1.0, gt=0)
+    """Seconds between LearnerStatus heartbeats."""
+    torch_threads: int = Field(1, ge=1)
+    """CPU threads for torch; keep low when several services share a machine."""
+    known_cells: list[str] | None = None
+    """If set, episodes from other cell ids are rejected."""
+    recording: Path | None = None
+    """Rerun .rrd file to write; none when unset."""
+    recording_id: str = "ltdom"
+    """Rerun recording id shared by every process of one run."""

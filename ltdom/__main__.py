@@ -1,0 +1,3 @@
+from ltdom.cli import app
+
+app()

@@ -1,0 +1,1 @@
+"""Benchmarks behind `ltdom bench`; their JSON output lives in bench/."""

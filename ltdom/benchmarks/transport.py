@@ -1,0 +1,223 @@
+"""Transport benchmark: parameter fan-out latency to two actors, and acknowledged durable ingest next to raw
+Zenoh put throughput of the same payloads, all measured in one run on loopback.
+
+Each actor is its own Zenoh session (its own TCP link to the learner's endpoint) running the actor's real
+receive path: decode (sha256, safetensors parse) and load into the inference networks.
+"""
+
+from __future__ import annotations
+
+import platform
+import tempfile
+import threading
+import time
+import uuid
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from actor.sender import EpisodeSender
+from actor.spool import Spool
+from learner.config import LearnerConfig
+from learner.service import Learner
+from shared import keys
+from shared.config import SACConfig, ZenohConfig
+from shared.messages import Episode, Mode, Observation, PolicyParams, SceneTags, decode, encode
+from shared.policy import VARIANT, DualPolicy
+from shared.spaces import observation_space
+from shared.zenoh_session import open_session
+
+
+def _free_endpoint() -> str:
+    from ltdom.up import free_port
+
+    return f"tcp/127.0.0.1:{free_port()}"
+
+
+def _percentile(values: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(values), q))
+
+
+def synthetic_episode(cell: str, seq: int, rng: np.random.Generator) -> Episode:
+    space = observation_space()
+    space.seed(int(rng.integers(1 << 31)))
+    obs = Observation.from_dict({k: np.clip(v, -5, 5) for k, v in space.sample().items()})
+    now = time.time()
+    return Episode(
+        cell_id=cell,
+        episode_id=str(uuid.uuid4()),
+        seq=seq,
+        policy_version=0,
+        mode=Mode.TRAIN,
+        scene=SceneTags("printer_paper", "bench", 0.0, seq % 50),
+        outer_obs=obs,
+        outer_raw=rng.uniform(-1, 1, 1).astype(np.float32),
+        selection=1,
+        inner_obs=obs,
+        inner_raw=rng.uniform(-1, 1, 4).astype(np.float32),
+        command=np.zeros(4, np.float32),
+        executed=np.zeros(4, np.float32),
+        reward=float(rng.integers(0, 2)),
+        layers_lifted=1,
+        started_at=now,
+        finished_at=now,
+    )
+
+
+def param_latency(publishes: int) -> dict[str, Any]:
+    """Publish PolicyParams and time until both actors have decoded and loaded them."""
+    ep = _free_endpoint()
+    sac = SACConfig()
+    from learner.trainer import DualSAC
+
+    arrays = DualSAC(sac).actor_arrays()
+    loaded: dict[tuple[int, int], float] = {}
+    lock = threading.Lock()
+    policies = [DualPolicy(sac, seed=i) for i in range(2)]
+
+    def on_params(i: int):  # type: ignore[no-untyped-def]
+        def cb(sample: Any) -> None:
+            p = decode(PolicyParams, sample.payload.to_bytes())
+            policies[i].load(p)
+            with lock:
+                loaded[(i, p.version)] = time.perf_counter()
+
+        return cb
+
+    latencies: list[float] = []
+    with open_session(ZenohConfig(listen=[ep])) as pub:
+        actors = [open_session(ZenohConfig(connect=[ep])) for _ in range(2)]
+        try:
+            subs = [s.declare_subscriber(keys.PARAMS, on_params(i)) for i, s in enumerate(actors)]
+            time.sleep(1.0)
+            for v in range(publishes):
+                blob = encode(
+                    PolicyParams.build(v, arrays, variant=VARIANT, updates=v, created_at=time.time())
+                )
+                t0 = time.perf_counter()
+                pub.put(keys.PARAMS, blob)
+                deadline = t0 + 5.0
+                while time.perf_counter() < deadline:
+                    with lock:
+                        if (0, v) in loaded and (1, v) in loaded:
+                            latencies.append((max(loaded[(0, v)], loaded[(1, v)]) - t0) * 1000.0)
+                            break
+                    time.sleep(0.0005)
+                time.sleep(0.02)
+            for sub in subs:
+                sub.undeclare()
+        finally:
+            for s in actors:
+                s.close()
+    size = len(blob)
+    return {
+        "p50": round(_percentile(latencies, 50), 2),
+        "p99": round(_percentile(latencies, 99), 2),
+        "max": round(max(latencies), 2),
+        "samples": len(latencies),
+        "missed": publishes - len(latencies),
+        "params_bytes": size,
+    }
+
+
+def ingest_vs_raw(episodes: int) -> dict[str, Any]:
+    """Two cells send ``episodes`` in all through the real sender and the real learner; then the same payloads
+    as raw puts to a plain subscriber."""
+    rng = np.random.default_rng(0)
+    cells = ["a", "b"]
+    payloads = {c: [] for c in cells}  # type: dict[str, list[tuple[str, int, bytes]]]
+    for i in range(episodes):
+        c = cells[i % 2]
+        e = synthetic_episode(c, len(payloads[c]), rng)
+        payloads[c].append((e.episode_id, e.seq, encode(e)))
+    payload_bytes = int(np.mean([len(p) for c in cells for _, _, p in payloads[c]]))
+    with tempfile.TemporaryDirectory() as tmp:
+        root = Path(tmp)
+        ep = _free_endpoint()
+        stop = threading.Event()
+        lcfg = LearnerConfig(zenoh=ZenohConfig(listen=[ep]), data_dir=root / "learner", known_cells=cells)
+        learner = Learner(lcfg, stop)
+        lt = threading.Thread(target=learner.run, daemon=True)
+        lt.start()
+        time.sleep(1.5)
+        sessions = [open_session(ZenohConfig(connect=[ep])) for _ in cells]
+        spools = [Spool(root / f"{c}.sqlite") for c in cells]
+        for c, sp in zip(cells, spools, strict=True):
+            for eid, seq, blob in payloads[c]:
+                sp.add(eid, seq, blob)
+        senders = [
+            EpisodeSender(s, sp, c, 10.0, 30.0) for s, sp, c in zip(sessions, spools, cells, strict=True)
+        ]
+        done = threading.Event()
+        sstop = threading.Event()
+        threads = [threading.Thread(target=s.run, args=(sstop, done)) for s in senders]
+        t0 = time.perf_counter()
+        for t in threads:
+            t.start()
+        while sum(s.acked for s in senders) < episodes and time.perf_counter() - t0 < 300:
+            time.sleep(0.005)
+        ingest_s = time.perf_counter() - t0
+        acked = sum(s.acked for s in senders)
+        done.set()
+        sstop.set()
+        for t in threads:
+            t.join()
+        stop.set()
+        lt.join(timeout=30)
+        for sp in spools:
+            assert sp.pending_count() == 0, "benchmark left episodes unacknowledged"
+            sp.close()
+        for s in sessions:
+            s.close()
+
+        # raw puts of the same payloads to a subscriber that only counts
+        ep2 = _free_endpoint()
+        got = threading.Event()
+        count = [0]
+
+        def on_raw(_s: Any) -> None:
+            count[0] += 1
+            if count[0] >= episodes:
+                got.set()
+
+        with open_session(ZenohConfig(listen=[ep2])) as rx, open_session(ZenohConfig(connect=[ep2])) as tx:
+            sub = rx.declare_subscriber(keys.EPISODES_ALL, on_raw)
+            time.sleep(1.0)
+            import zenoh
+
+            pubs = {
+                c: tx.declare_publisher(keys.episodes(c), congestion_control=zenoh.CongestionControl.BLOCK)
+                for c in cells
+            }
+            t1 = time.perf_counter()
+            for c in cells:
+                for _, _, blob in payloads[c]:
+                    pubs[c].put(blob)
+            got.wait(120)
+            raw_s = time.perf_counter() - t1
+            sub.undeclare()
+    return {
+        "ingest_per_s": round(acked / ingest_s, 1),
+        "raw_put_per_s": round(count[0] / raw_s, 1),
+        "ratio_ingest_to_raw": round((acked / ingest_s) / (count[0] / raw_s), 4),
+        "episodes": episodes,
+        "acked": acked,
+        "raw_received": count[0],
+        "payload_bytes": payload_bytes,
+        "learner_trains": True,
+    }
+
+
+def run(publishes: int = 50, episodes: int = 300) -> dict[str, Any]:
+    lat = param_latency(publishes)
+    ing = ingest_vs_raw(episodes)
+    return {
+        "benchmark": "transport",
+        "param_latency_ms": lat,
+        "ingest_per_s": ing["ingest_per_s"],
+        "raw_put_per_s": ing["raw_put_per_s"],
+        "ingest": ing,
+        "machine": {"python": platform.python_version(), "cpus": __import__("os").cpu_count()},
+        "measured_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+    }

@@ -1,0 +1,107 @@
+"""The umbrella command line: ``ltdom up`` for the whole embedded system, one command per service."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+app = typer.Typer(add_completion=False, no_args_is_help=True, help="ltdom: learning to singulate one layer.")
+bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks that write JSON figures.")
+app.add_typer(bench_app, name="bench")
+
+ConfigOpt = Annotated[Path | None, typer.Option("--config", "-c", help="YAML or JSON config file.")]
+
+
+@app.command()
+def learner(config: ConfigOpt = None) -> None:
+    """Run the learner: ingest, store, train, publish parameters."""
+    from learner.config import LearnerConfig
+    from learner.service import main
+    from ltdom.runner import serve
+
+    serve("learner", LearnerConfig, config, main)
+
+
+@app.command()
+def actor(config: ConfigOpt = None) -> None:
+    """Run one robot cell's actor."""
+    from actor.config import ActorConfig
+    from actor.service import main
+    from ltdom.runner import serve
+
+    serve("actor", ActorConfig, config, main)
+
+
+@app.command()
+def reward(config: ConfigOpt = None) -> None:
+    """Run the reward/reset service."""
+    from ltdom.runner import serve
+    from reward.config import RewardConfig
+    from reward.service import main
+
+    serve("reward", RewardConfig, config, main)
+
+
+@app.command()
+def up(
+    cells: Annotated[int, typer.Option(min=1, max=16, help="Number of simulated cells.")] = 2,
+    episodes: Annotated[int, typer.Option(min=1, help="Stop after this many episodes are stored.")] = 200,
+    summary: Annotated[Path | None, typer.Option(help="Write the summary as JSON here.")] = None,
+    run_dir: Annotated[Path | None, typer.Option(help="Run directory (default runs/<timestamp>).")] = None,
+    material: Annotated[str, typer.Option(help="Material of the simulated stacks.")] = "printer_paper",
+    timeout_s: Annotated[float, typer.Option(help="Give up after this many seconds.")] = 900.0,
+    progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
+) -> None:
+    """Start the learner, N simulated cells and the reward service as separate processes; print a summary."""
+    import signal
+    import threading
+
+    from ltdom.up import UpOptions, print_summary
+    from ltdom.up import up as run_up
+
+    console = Console(stderr=True)
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    opts = UpOptions(
+        cells=cells,
+        episodes=episodes,
+        run_dir=run_dir,
+        summary=summary,
+        timeout_s=timeout_s,
+        material=material,
+        progress=progress and sys.stderr.isatty(),
+    )
+    result = run_up(opts, console, stop)
+    print_summary(result, console)
+    if summary is not None:
+        summary.parent.mkdir(parents=True, exist_ok=True)
+        summary.write_text(json.dumps(result, indent=2))
+    ok = not result.get("failure") and result["lost"] == 0
+    raise typer.Exit(0 if ok else 1)
+
+
+@bench_app.command("transport")
+def bench_transport(
+    as_json: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
+    out: Annotated[Path | None, typer.Option(help="Also write the JSON here.")] = None,
+    publishes: Annotated[int, typer.Option(min=5, help="Parameter publishes to time.")] = 50,
+    episodes: Annotated[int, typer.Option(min=10, help="Episodes to ingest.")] = 300,
+) -> None:
+    """Parameter fan-out latency and acknowledged ingest throughput against raw Zenoh puts."""
+    from ltdom.benchmarks.transport import run
+
+    result = run(publishes=publishes, episodes=episodes)
+    text = json.dumps(result, indent=2)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+    if as_json:
+        print(text)
+    else:
+        Console().print_json(text)

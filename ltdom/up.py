@@ -1,0 +1,329 @@
+"""``ltdom up``: the learner, N simulated cells and the reward service as separate processes on loopback Zenoh,
+with a progress bar, a clean stop after N episodes and a summary checked against the durable stores."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import sqlite3
+import string
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from shared import keys
+from shared.codec import WireError
+from shared.config import ZenohConfig
+from shared.messages import CellState, CellStatus, Control, ControlCommand, LearnerStatus, decode, encode
+from shared.zenoh_session import open_session
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def cell_ids(n: int) -> list[str]:
+    letters = string.ascii_lowercase
+    return [letters[i] if i < 26 else f"c{i}" for i in range(n)]
+
+
+@dataclass
+class UpOptions:
+    cells: int = 2
+    episodes: int = 200
+    run_dir: Path | None = None
+    summary: Path | None = None
+    timeout_s: float = 900.0
+    material: str = "printer_paper"
+    publish_every_updates: int = 15
+    progress: bool = True
+    extra_actor: dict[str, Any] = field(default_factory=dict)
+    extra_learner: dict[str, Any] = field(default_factory=dict)
+
+
+class Fleet:
+    """The child processes of one run and what they report."""
+
+    def __init__(self, opts: UpOptions) -> None:
+        self.opts = opts
+        stamp = time.strftime("%Y%m%d-%H%M%S")
+        self.dir = (opts.run_dir or Path("runs") / stamp).resolve()
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.ids = cell_ids(opts.cells)
+        self.ports = {"learner": free_port(), "reward": free_port(), "up": free_port()}
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self.cells: dict[str, CellStatus] = {}
+        self.learner: LearnerStatus | None = None
+        self.lock = threading.Lock()
+        self.recording_id = f"ltdom-{stamp}-{os.getpid()}"
+        self.session: Any = None
+
+    def ep(self, name: str) -> str:
+        return f"tcp/127.0.0.1:{self.ports[name]}"
+
+    def configs(self) -> dict[str, dict[str, Any]]:
+        data = self.dir / "data"
+        out: dict[str, dict[str, Any]] = {
+            "learner": {
+                "zenoh": {"listen": [self.ep("learner")], "connect": [self.ep("up")]},
+                "data_dir": str(data / "learner"),
+                "publish_every_updates": self.opts.publish_every_updates,
+                "known_cells": self.ids,
+                "recording": str(self.dir / "learner.rrd"),
+                "recording_id": self.recording_id,
+                **self.opts.extra_learner,
+            },
+            "reward": {
+                "zenoh": {"listen": [self.ep("reward")], "connect": []},
+                "db_path": str(data / "reward" / "registry.sqlite"),
+            },
+        }
+        for i, cid in enumerate(self.ids):
+            out[f"cell-{cid}"] = {
+                "cell_id": cid,
+                "zenoh": {
+                    "listen": ["tcp/127.0.0.1:0"],
+                    "connect": [self.ep("learner"), self.ep("reward"), self.ep("up")],
+                },
+                "spool_path": str(data / "cells" / cid / "spool.sqlite"),
+                "seed": 1000 + i,
+                "hardware": {"sim": {"seed": 1 + i, "material": self.opts.material}},
+                "recording": str(self.dir / f"cell-{cid}.rrd"),
+                "recording_id": self.recording_id,
+                **self.opts.extra_actor,
+            }
+        return out
+
+    def spawn(self) -> None:
+        env = {**os.environ, "RERUN_TELEMETRY_DISABLED": "1", "OMP_NUM_THREADS": "1"}
+        for name, cfg in self.configs().items():
+            path = self.dir / f"{name}.json"
+            path.write_text(json.dumps(cfg, indent=2))
+            service = "actor" if name.startswith("cell-") else name
+            log = open(self.dir / f"{name}.log", "wb")
+            self.procs[name] = subprocess.Popen(
+                [sys.executable, "-m", "ltdom", service, "--config", str(path)],
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=env,
+                start_new_session=True,
+            )
+
+    def on_cell(self, sample: Any) -> None:
+        try:
+            st = decode(CellStatus, sample.payload.to_bytes())
+        except WireError:
+            return
+        with self.lock:
+            self.cells[st.cell_id] = st
+
+    def on_learner(self, sample: Any) -> None:
+        try:
+            st = decode(LearnerStatus, sample.payload.to_bytes())
+        except WireError:
+            return
+        with self.lock:
+            self.learner = st
+
+    def pause_all(self) -> None:
+        """Ask every cell to stop after its current episode; their spools then drain to the learner."""
+        msg = Control(ControlCommand.PAUSE, time.time(), reason="ltdom up: target reached")
+        if self.session is not None:
+            self.session.put(keys.CONTROL_ALL, encode(msg))
+
+    def dead(self) -> list[str]:
+        return [n for n, p in self.procs.items() if p.poll() is not None]
+
+    def terminate(self, names: list[str], timeout: float = 30.0) -> None:
+        for n in names:
+            p = self.procs[n]
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        deadline = time.time() + timeout
+        for n in names:
+            p = self.procs[n]
+            try:
+                p.wait(timeout=max(0.1, deadline - time.time()))
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+
+
+def summarize(run_dir: Path, ids: list[str]) -> dict[str, Any]:
+    """Compute the summary from the stores on disk, not from what processes said about themselves."""
+    data = run_dir / "data"
+    store = sqlite3.connect(f"file:{data / 'learner' / 'episodes.sqlite'}?mode=ro", uri=True)
+    stored_ids = {r[0] for r in store.execute("SELECT episode_id FROM episodes")}
+    dup_row = store.execute("SELECT value FROM meta WHERE key = 'duplicates_dropped'").fetchone()
+    ver_row = store.execute("SELECT value FROM meta WHERE key = 'param_version'").fetchone()
+    versions = {
+        c: int(n)
+        for c, n in store.execute(
+            "SELECT cell_id, COUNT(DISTINCT policy_version) FROM episodes GROUP BY cell_id"
+        )
+    }
+    rewards = [
+        r[0]
+        for r in store.execute(
+            "SELECT reward FROM episodes WHERE reward IS NOT NULL ORDER BY rowid_ DESC LIMIT 100"
+        )
+    ]
+    store.close()
+    produced: dict[str, int] = {}
+    lost_ids: list[str] = []
+    pending: dict[str, int] = {}
+    for cid in ids:
+        spool = sqlite3.connect(f"file:{data / 'cells' / cid / 'spool.sqlite'}?mode=ro", uri=True)
+        ids_c = [r[0] for r in spool.execute("SELECT episode_id FROM produced")]
+        pending[cid] = int(spool.execute("SELECT COUNT(*) FROM pending").fetchone()[0])
+        spool.close()
+        produced[cid] = len(ids_c)
+        lost_ids += [e for e in ids_c if e not in stored_ids]
+    return {
+        "cells": ids,
+        "episodes_produced": produced,
+        "episodes_stored": len(stored_ids),
+        "duplicates_dropped": int(dup_row[0]) if dup_row else 0,
+        "lost": len(lost_ids),
+        "spool_pending": pending,
+        "param_version": int(ver_row[0]) if ver_row else -1,
+        "policy_versions_used": {c: versions.get(c, 0) for c in ids},
+        "success_rate": (sum(rewards) / len(rewards)) if rewards else None,
+        "run_dir": str(run_dir),
+        "recordings": sorted(str(p) for p in run_dir.glob("*.rrd")),
+    }
+
+
+def up(
+    opts: UpOptions, console: Console | None = None, stop: threading.Event | None = None
+) -> dict[str, Any]:
+    """Run the fleet until ``opts.episodes`` are stored (or ``stop``), stop it cleanly, return the summary."""
+    console = console or Console(stderr=True)
+    stop = stop or threading.Event()
+    fleet = Fleet(opts)
+    zcfg = ZenohConfig(listen=[fleet.ep("up")], connect=[])
+    failure: str | None = None
+    with open_session(zcfg) as session:
+        subs = [
+            session.declare_subscriber(keys.CELL_STATUS_ALL, fleet.on_cell),
+            session.declare_subscriber(keys.LEARNER_STATUS, fleet.on_learner),
+        ]
+        fleet.spawn()
+        console.print(
+            f"[bold]ltdom up[/]: {opts.cells} cells, target {opts.episodes} episodes, run dir {fleet.dir}"
+        )
+        started = time.time()
+        try:
+            fleet.session = session
+            failure = _watch(fleet, opts, console, stop, started)
+        finally:
+            fleet.terminate([n for n in fleet.procs if n.startswith("cell-")])
+            fleet.terminate(["reward", "learner"])
+            for s in subs:
+                s.undeclare()
+    summary = summarize(fleet.dir, fleet.ids)
+    summary["wall_s"] = round(time.time() - started, 1)
+    summary["exit_codes"] = {n: p.returncode for n, p in fleet.procs.items()}
+    if failure:
+        summary["failure"] = failure
+    return summary
+
+
+def _watch(
+    fleet: Fleet, opts: UpOptions, console: Console, stop: threading.Event, started: float
+) -> str | None:
+    """Show progress until the cells have produced the target, then pause them and wait until all is stored."""
+    cols = (
+        TextColumn("[bold blue]stored"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TextColumn(
+            "produced {task.fields[produced]}  success {task.fields[success]}  params v{task.fields[version]}"
+        ),
+        TimeElapsedColumn(),
+    )
+    paused = False
+    with Progress(*cols, console=console, disable=not opts.progress, transient=False) as progress:
+        task = progress.add_task("episodes", total=opts.episodes, produced=0, success="-", version="-")
+        while not stop.is_set():
+            dead = fleet.dead()
+            if dead:
+                return f"process exited early: {', '.join(dead)} (see {fleet.dir}/<name>.log)"
+            if time.time() - started > opts.timeout_s:
+                return f"timed out after {opts.timeout_s:.0f} s"
+            with fleet.lock:
+                ls = fleet.learner
+                cells = dict(fleet.cells)
+            rates = [c.success_rate for c in cells.values() if c.success_rate is not None]
+            produced = sum(c.episodes_done for c in cells.values())
+            stored = ls.episodes_stored if ls else 0
+            progress.update(
+                task,
+                completed=min(stored, opts.episodes),
+                produced=produced,
+                success=f"{sum(rates) / len(rates):.0%}" if rates else "-",
+                version=ls.version if ls else "-",
+            )
+            if produced >= opts.episodes and not paused:
+                fleet.pause_all()
+                paused = True
+            if paused and stored >= produced and _settled(fleet):
+                progress.update(task, completed=min(stored, opts.episodes))
+                return None
+            time.sleep(0.25)
+    return "interrupted"
+
+
+def _settled(fleet: Fleet) -> bool:
+    """Every live cell is paused (or stopped) with an empty spool, by a recent heartbeat."""
+    with fleet.lock:
+        cells = dict(fleet.cells)
+    now = time.time()
+    for c in fleet.ids:
+        if fleet.procs[f"cell-{c}"].poll() is not None:
+            continue
+        st = cells.get(c)
+        if st is None or st.state not in (CellState.PAUSED, CellState.STOPPED) or st.spool_pending:
+            return False
+        if now - st.sent_at > 2.0:
+            return False
+    return True
+
+
+def print_summary(summary: dict[str, Any], console: Console) -> None:
+    t = Table(title="ltdom run summary")
+    t.add_column("cell")
+    t.add_column("produced", justify="right")
+    t.add_column("policy versions used", justify="right")
+    t.add_column("left in spool", justify="right")
+    for c in summary["cells"]:
+        t.add_row(
+            c,
+            str(summary["episodes_produced"][c]),
+            str(summary["policy_versions_used"][c]),
+            str(summary["spool_pending"][c]),
+        )
+    console.print(t)
+    sr = summary["success_rate"]
+    console.print(
+        f"stored {summary['episodes_stored']}  lost {summary['lost']}  duplicates dropped "
+        f"{summary['duplicates_dropped']}  final params v{summary['param_version']}  success (last 100) "
+        f"{'-' if sr is None else f'{sr:.0%}'}  in {summary['wall_s']} s"
+    )
+    if summary.get("failure"):
+        console.print(f"[red]failure: {summary['failure']}[/]")
+    recs = summary["recordings"]
+    if recs:
+        console.print(f"Rerun recording: {summary['run_dir']}/*.rrd — open with: rerun {' '.join(recs)}")

@@ -1,0 +1,162 @@
+"""msgpack codec for ltdom wire messages: arrays travel as (dtype, shape, bytes); nothing is ever unpickled.
+
+Every decode path validates and raises :class:`WireError`, whose ``reason`` is a short machine-readable code
+that services count per reason (``learner/rejected/<reason>``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import msgpack
+import numpy as np
+
+#: Largest payload any ltdom/v1 message may have; PolicyParams are the biggest by far.
+MAX_MESSAGE_BYTES = 64 * 1024 * 1024
+#: Largest single array (elements); a 640x480x3 colour image is 921 600.
+MAX_ARRAY_ELEMENTS = 4 * 1024 * 1024
+ALLOWED_DTYPES = frozenset({"float32", "float64", "int32", "int64", "uint8", "bool"})
+
+
+class WireError(ValueError):
+    """A message could not be decoded or failed validation."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{reason}: {detail}")
+        self.reason = reason
+        self.detail = detail
+
+
+def pack_array(arr: np.ndarray) -> dict[str, Any]:
+    """Encode an array as a plain map so that any msgpack reader can decode it without our code."""
+    a = np.asarray(arr)
+    a = np.asarray(a, dtype=a.dtype.newbyteorder("<"), order="C")
+    if a.dtype.name not in ALLOWED_DTYPES:
+        raise WireError("bad_dtype", f"dtype {a.dtype.name} is not allowed on the wire")
+    return {"dtype": a.dtype.name, "shape": list(a.shape), "data": a.tobytes()}
+
+
+def unpack_array(
+    obj: Any,
+    field: str,
+    *,
+    dtype: str | None = None,
+    shape: Sequence[int] | None = None,
+    finite: bool = True,
+) -> np.ndarray:
+    """Decode and validate an array map; ``shape`` entries of -1 accept any length."""
+    if not isinstance(obj, Mapping) or set(obj) != {"dtype", "shape", "data"}:
+        raise WireError("bad_array", f"{field}: expected a map with dtype, shape and data")
+    dt, sh, data = obj["dtype"], obj["shape"], obj["data"]
+    if not isinstance(dt, str) or dt not in ALLOWED_DTYPES:
+        raise WireError("bad_dtype", f"{field}: dtype {dt!r} is not allowed")
+    if dtype is not None and dt != dtype:
+        raise WireError("bad_dtype", f"{field}: expected {dtype}, got {dt}")
+    if (
+        not isinstance(sh, list)
+        or len(sh) > 8
+        or not all(isinstance(d, int) and not isinstance(d, bool) and 0 <= d for d in sh)
+    ):
+        raise WireError("bad_shape", f"{field}: shape {sh!r} is not a list of non-negative ints")
+    if shape is not None and (
+        len(sh) != len(shape) or any(want not in (-1, got) for want, got in zip(shape, sh, strict=True))
+    ):
+        raise WireError("bad_shape", f"{field}: expected shape {list(shape)}, got {sh}")
+    n = math.prod(sh)
+    if n > MAX_ARRAY_ELEMENTS or max(sh, default=0) > MAX_ARRAY_ELEMENTS:
+        raise WireError("too_large", f"{field}: shape {sh} exceeds {MAX_ARRAY_ELEMENTS} elements")
+    if not isinstance(data, bytes):
+        raise WireError("bad_array", f"{field}: data must be bytes")
+    np_dt = np.dtype(dt)
+    if len(data) != n * np_dt.itemsize:
+        raise WireError("bad_shape", f"{field}: {len(data)} bytes do not match shape {sh} of {dt}")
+    arr = np.frombuffer(data, dtype=np_dt).reshape(sh).copy()
+    if finite and np_dt.kind == "f" and not np.isfinite(arr).all():
+        raise WireError("not_finite", f"{field}: contains NaN or infinity")
+    return arr
+
+
+def dumps(obj: Mapping[str, Any]) -> bytes:
+    """Serialise a plain map (already made of msgpack-native values) to bytes."""
+    out: bytes = msgpack.packb(obj, use_bin_type=True)
+    if len(out) > MAX_MESSAGE_BYTES:
+        raise WireError("too_large", f"message of {len(out)} bytes exceeds {MAX_MESSAGE_BYTES}")
+    return out
+
+
+def loads(data: bytes | bytearray | memoryview, max_bytes: int = MAX_MESSAGE_BYTES) -> dict[str, Any]:
+    """Parse bytes into a map, refusing oversize, truncated, non-map and extension-typed input."""
+    if len(data) > max_bytes:
+        raise WireError("too_large", f"message of {len(data)} bytes exceeds {max_bytes}")
+    if len(data) == 0:
+        raise WireError("malformed", "empty message")
+    try:
+        obj = msgpack.unpackb(
+            bytes(data),
+            raw=False,
+            strict_map_key=True,
+            use_list=True,
+            ext_hook=_refuse_ext,
+            object_hook=_refuse_timestamps,
+            list_hook=_refuse_timestamps,
+        )
+    except WireError:
+        raise
+    except Exception as exc:  # msgpack raises several unrelated types for bad input
+        raise WireError("malformed", f"not valid msgpack ({type(exc).__name__}: {exc})") from None
+    if not isinstance(obj, dict):
+        raise WireError("malformed", f"top level must be a map, got {type(obj).__name__}")
+    return obj
+
+
+def _refuse_timestamps(container: Any) -> Any:
+    """msgpack decodes its timestamp extension (-1) itself, bypassing ext_hook; refuse it here."""
+    values = container.values() if isinstance(container, dict) else container
+    if any(isinstance(v, msgpack.Timestamp) for v in values):
+        raise WireError("malformed", "msgpack extension type -1 (timestamp) is not allowed")
+    return container
+
+
+def _refuse_ext(code: int, data: bytes) -> Any:
+    raise WireError("malformed", f"msgpack extension type {code} is not allowed")
+
+
+def finite_float(value: Any, field: str, *, lo: float | None = None, hi: float | None = None) -> float:
+    """Validate a finite real number, optionally within [lo, hi]."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise WireError("bad_field", f"{field}: expected a number, got {type(value).__name__}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise WireError("not_finite", f"{field}: {v} is not finite")
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise WireError("out_of_range", f"{field}: {v} outside [{lo}, {hi}]")
+    return v
+
+
+def integer(value: Any, field: str, *, lo: int | None = None, hi: int | None = None) -> int:
+    """Validate an integer, optionally within [lo, hi]."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise WireError("bad_field", f"{field}: expected an integer, got {type(value).__name__}")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise WireError("out_of_range", f"{field}: {value} outside [{lo}, {hi}]")
+    return value
+
+
+def text(value: Any, field: str, *, max_len: int = 256, allow_empty: bool = False) -> str:
+    """Validate a bounded string."""
+    if not isinstance(value, str):
+        raise WireError("bad_field", f"{field}: expected a string, got {type(value).__name__}")
+    if len(value) > max_len or (not allow_empty and not value):
+        raise WireError(
+            "bad_field", f"{field}: length {len(value)} not in [{0 if allow_empty else 1}, {max_len}]"
+        )
+    return value
+
+
+def require(obj: Mapping[str, Any], field: str) -> Any:
+    """Fetch a required field."""
+    if field not in obj:
+        raise WireError("missing_field", f"{field} is required")
+    return obj[field]

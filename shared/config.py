@@ -1,0 +1,135 @@
+"""Typed configuration shared by every service; each field's docstring doubles as its CLI help."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+
+class StrictModel(BaseModel):
+    """Base for config models: unknown keys are errors, attribute docstrings are the help text."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, use_attribute_docstrings=True)
+
+
+M = TypeVar("M", bound=StrictModel)
+
+
+class ConfigError(ValueError):
+    """A configuration file or value is invalid; the message says which field and why, on one line."""
+
+
+def load_config(cls: type[M], path: str | Path | None = None, overrides: dict[str, Any] | None = None) -> M:
+    """Read a YAML or JSON file (if given), apply overrides and validate."""
+    data: dict[str, Any] = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            raw = p.read_text()
+        except OSError as exc:
+            raise ConfigError(f"cannot read config {p}: {exc.strerror}") from None
+        try:
+            loaded = json.loads(raw) if p.suffix == ".json" else yaml.safe_load(raw)
+        except (json.JSONDecodeError, yaml.YAMLError) as exc:
+            raise ConfigError(
+                f"config {p} is not valid {'JSON' if p.suffix == '.json' else 'YAML'}: {' '.join(str(exc).split())}"
+            ) from None
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise ConfigError(f"config {p} must be a mapping at the top level")
+        data = loaded
+    data = _merge(data, overrides or {})
+    try:
+        return cls.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(_one_line(cls, exc)) from None
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _one_line(cls: type[BaseModel], exc: ValidationError) -> str:
+    parts = []
+    for err in exc.errors():
+        loc = ".".join(str(x) for x in err["loc"]) or "<root>"
+        parts.append(f"{loc}: {err['msg']}")
+    return f"invalid {cls.__name__}: " + "; ".join(parts)
+
+
+class ZenohConfig(StrictModel):
+    """How a service joins the Zenoh network."""
+
+    mode: Literal["peer", "client"] = "peer"
+    """peer: listen on loopback and connect to named peers; client: connect to the router endpoints."""
+    listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:0"])
+    """Endpoints to listen on (peer mode), e.g. tcp/127.0.0.1:7447; port 0 picks a free one."""
+    connect: list[str] = Field(default_factory=list)
+    """Endpoints to connect to: other peers, or the router in client mode."""
+    multicast_scouting: bool = False
+    """Discover peers by UDP multicast; off by default so that only named endpoints are used."""
+    user: str | None = None
+    """User name for Zenoh user/password authentication, if the router requires it."""
+    password: str | None = None
+    """Password for Zenoh user/password authentication."""
+
+    @field_validator("listen", "connect")
+    @classmethod
+    def _endpoints(cls, v: list[str]) -> list[str]:
+        for e in v:
+            if "/" not in e or e.split("/", 1)[0] not in {
+                "tcp",
+                "udp",
+                "tls",
+                "quic",
+                "unixsock-stream",
+                "ws",
+            }:
+                raise ValueError(f"endpoint {e!r} must look like tcp/HOST:PORT")
+        return v
+
+    def with_env(self) -> ZenohConfig:
+        """Apply LTDOM_ZENOH_MODE, LTDOM_ZENOH_CONNECT and LTDOM_ZENOH_LISTEN (comma-separated), for compose."""
+        upd: dict[str, Any] = {}
+        if m := os.environ.get("LTDOM_ZENOH_MODE"):
+            upd["mode"] = m
+        if c := os.environ.get("LTDOM_ZENOH_CONNECT"):
+            upd["connect"] = [e.strip() for e in c.split(",") if e.strip()]
+        if ls := os.environ.get("LTDOM_ZENOH_LISTEN"):
+            upd["listen"] = [e.strip() for e in ls.split(",") if e.strip()]
+        if not upd:
+            return self
+        try:
+            return ZenohConfig.model_validate({**self.model_dump(), **upd})
+        except ValidationError as exc:
+            raise ConfigError("environment: " + _one_line(ZenohConfig, exc)) from None
+
+
+class SACConfig(StrictModel):
+    """Soft Actor-Critic hyperparameters; defaults are the paper's Table S2."""
+
+    learning_rate: float = Field(3e-3, gt=0, lt=1)
+    """Adam learning rate for actor, critics and entropy coefficient."""
+    gradient_steps: int = Field(3, ge=1, le=100)
+    """Gradient steps per ingested episode."""
+    buffer_size: int = Field(10_000, ge=100)
+    """Replay buffer capacity, in transitions per loop."""
+    learning_starts: int = Field(10, ge=0)
+    """Episodes stored before training starts."""
+    batch_size: int = Field(64, ge=1, le=4096)
+    """Minibatch size."""
+    gamma: float = Field(0.99, ge=0, le=1)
+    """Discount factor (episodes have length one, so it only matters for bootstrapping conventions)."""
+    net_arch: list[int] = Field(default_factory=lambda: [64, 64])
+    """Hidden layers of the actor and critic MLP heads."""
+    seed: int = 0
+    """Seed for network initialisation and sampling."""

@@ -1,0 +1,587 @@
+"""Wire protocol v1 messages: frozen, typed, versioned; ``encode``/``decode`` are the only way on or off the wire.
+
+Unknown fields are ignored so that a newer minor version stays readable; a different major version, a missing
+field or any invalid value raises :class:`~shared.codec.WireError`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import uuid
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Any, ClassVar, TypeVar
+
+import numpy as np
+import safetensors.numpy
+
+from shared import codec
+from shared.codec import WireError, finite_float, integer, require, text
+from shared.keys import valid_id
+from shared.spaces import OBS_SHAPES
+
+SCHEMA_MAJOR = 1
+SCHEMA_MINOR = 0
+_SHA256 = re.compile(r"^[0-9a-f]{64}$")
+#: Parameter tensors are the only large payload; this bounds one PolicyParams.
+MAX_PARAMS_BYTES = 48 * 1024 * 1024
+
+
+class Mode(StrEnum):
+    """Whether a cell explores (train) or acts deterministically (eval)."""
+
+    TRAIN = "train"
+    EVAL = "eval"
+
+
+class CellState(StrEnum):
+    """What a cell is doing, as its heartbeat reports."""
+
+    STARTING = "starting"
+    WAITING_PARAMS = "waiting_params"
+    RUNNING = "running"
+    PAUSED = "paused"
+    RESETTING = "resetting"
+    ERROR = "error"
+    STOPPED = "stopped"
+
+
+class ControlCommand(StrEnum):
+    """Commands an operator or the orchestrator sends to cells."""
+
+    PAUSE = "pause"
+    RESUME = "resume"
+    RESET = "reset"
+    MODE = "mode"
+
+
+class AckStatus(StrEnum):
+    """The learner's answer to an episode: stored now, stored before, or refused."""
+
+    STORED = "stored"
+    DUPLICATE = "duplicate"
+    REJECTED = "rejected"
+
+
+def _enum(enum_cls: type[StrEnum], value: Any, fieldname: str) -> Any:
+    try:
+        return enum_cls(text(value, fieldname, max_len=32))
+    except ValueError:
+        raise WireError(
+            "bad_field", f"{fieldname}: {value!r} not one of {[e.value for e in enum_cls]}"
+        ) from None
+
+
+def _ident(value: Any, fieldname: str) -> str:
+    s = text(value, fieldname, max_len=32)
+    if not valid_id(s):
+        raise WireError("bad_id", f"{fieldname}: {s!r} is not a valid id")
+    return s
+
+
+def _uuid(value: Any, fieldname: str) -> str:
+    s = text(value, fieldname, max_len=36)
+    try:
+        canonical = str(uuid.UUID(s))
+    except ValueError:
+        raise WireError("bad_id", f"{fieldname}: {s!r} is not a UUID") from None
+    if canonical != s:
+        raise WireError("bad_id", f"{fieldname}: {s!r} is not in canonical lowercase form")
+    return s
+
+
+def _optional(value: Any, fn: Any, fieldname: str, **kw: Any) -> Any:
+    return None if value is None else fn(value, fieldname, **kw)
+
+
+def _timestamp(value: Any, fieldname: str) -> float:
+    return finite_float(value, fieldname, lo=0.0, hi=1e11)
+
+
+T = TypeVar("T", bound="Message")
+
+
+class Message:
+    """Base of all wire messages: a type tag and the schema version travel with every one."""
+
+    TYPE: ClassVar[str]
+
+    def body(self) -> dict[str, Any]:
+        raise NotImplementedError
+
+    @classmethod
+    def from_body(cls: type[T], obj: Mapping[str, Any]) -> T:
+        raise NotImplementedError
+
+
+def encode(msg: Message) -> bytes:
+    """Serialise a message with its type tag and schema version."""
+    return codec.dumps({"type": msg.TYPE, "schema": [SCHEMA_MAJOR, SCHEMA_MINOR], **msg.body()})
+
+
+def decode(cls: type[T], data: bytes | bytearray | memoryview, max_bytes: int = codec.MAX_MESSAGE_BYTES) -> T:
+    """Parse and validate ``data`` as a ``cls``; raises WireError with a reason code on any problem."""
+    obj = codec.loads(data, max_bytes=max_bytes)
+    schema = require(obj, "schema")
+    if (
+        not isinstance(schema, list)
+        or len(schema) != 2
+        or not all(isinstance(v, int) and not isinstance(v, bool) for v in schema)
+    ):
+        raise WireError("bad_schema", f"schema must be [major, minor], got {schema!r}")
+    if schema[0] != SCHEMA_MAJOR:
+        raise WireError("bad_schema", f"schema major {schema[0]} is not {SCHEMA_MAJOR}")
+    kind = require(obj, "type")
+    if kind != cls.TYPE:
+        raise WireError("wrong_type", f"expected a {cls.TYPE} message, got {kind!r}")
+    return cls.from_body(obj)
+
+
+@dataclass(frozen=True)
+class Observation:
+    """The multisensory observation (paper S5, Table S4), channel first, float32."""
+
+    vis: np.ndarray
+    ind: np.ndarray
+    thu: np.ndarray
+    pro: np.ndarray
+    aux: np.ndarray
+
+    def as_dict(self) -> dict[str, np.ndarray]:
+        return {k: getattr(self, k) for k in OBS_SHAPES}
+
+    def body(self) -> dict[str, Any]:
+        return {k: codec.pack_array(v.astype(np.float32, copy=False)) for k, v in self.as_dict().items()}
+
+    @classmethod
+    def from_body(cls, obj: Any, fieldname: str) -> Observation:
+        if not isinstance(obj, Mapping):
+            raise WireError("bad_field", f"{fieldname}: expected a map")
+        arrays = {
+            k: codec.unpack_array(require(obj, k), f"{fieldname}.{k}", dtype="float32", shape=s)
+            for k, s in OBS_SHAPES.items()
+        }
+        return cls(**arrays)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, np.ndarray]) -> Observation:
+        """Build and validate from arrays (shapes per OBS_SHAPES, finite)."""
+        arrays = {}
+        for k, s in OBS_SHAPES.items():
+            a = np.asarray(d[k], dtype=np.float32)
+            if a.shape != s:
+                raise ValueError(f"observation {k}: expected shape {s}, got {a.shape}")
+            if not np.isfinite(a).all():
+                raise ValueError(f"observation {k}: contains NaN or infinity")
+            arrays[k] = a
+        return cls(**arrays)
+
+
+@dataclass(frozen=True)
+class SceneTags:
+    """What was on the support plane: material, which stack, its tilt and the layer on top."""
+
+    material: str
+    stack_id: str
+    tilt_deg: float
+    layer_index: int
+
+    def body(self) -> dict[str, Any]:
+        return {
+            "material": self.material,
+            "stack_id": self.stack_id,
+            "tilt_deg": self.tilt_deg,
+            "layer_index": self.layer_index,
+        }
+
+    @classmethod
+    def from_body(cls, obj: Any) -> SceneTags:
+        if not isinstance(obj, Mapping):
+            raise WireError("bad_field", "scene: expected a map")
+        return cls(
+            material=_ident(require(obj, "material"), "scene.material"),
+            stack_id=_ident(require(obj, "stack_id"), "scene.stack_id"),
+            tilt_deg=finite_float(require(obj, "tilt_deg"), "scene.tilt_deg", lo=0.0, hi=90.0),
+            layer_index=integer(require(obj, "layer_index"), "scene.layer_index", lo=0, hi=1_000_000),
+        )
+
+
+@dataclass(frozen=True)
+class Episode(Message):
+    """One finished trial: what was observed, chosen and commanded, and what it earned."""
+
+    TYPE: ClassVar[str] = "episode"
+    cell_id: str
+    episode_id: str
+    seq: int
+    policy_version: int
+    mode: Mode
+    scene: SceneTags
+    outer_obs: Observation
+    outer_raw: np.ndarray  # (1,) the outer policy's raw output
+    selection: int  # 0 coarse, 1 fine
+    inner_obs: Observation
+    inner_raw: np.ndarray  # (4,) the inner policy's raw output in [-1, 1]
+    command: np.ndarray  # (4,) discretized x_mm, z_mm, theta_deg, omega
+    executed: np.ndarray  # (4,) what the arm actually did after clipping
+    reward: float | None
+    layers_lifted: int | None
+    started_at: float
+    finished_at: float
+
+    def body(self) -> dict[str, Any]:
+        return {
+            "cell_id": self.cell_id,
+            "episode_id": self.episode_id,
+            "seq": self.seq,
+            "policy_version": self.policy_version,
+            "mode": self.mode.value,
+            "scene": self.scene.body(),
+            "outer_obs": self.outer_obs.body(),
+            "outer_raw": codec.pack_array(np.asarray(self.outer_raw, dtype=np.float32)),
+            "selection": self.selection,
+            "inner_obs": self.inner_obs.body(),
+            "inner_raw": codec.pack_array(np.asarray(self.inner_raw, dtype=np.float32)),
+            "command": codec.pack_array(np.asarray(self.command, dtype=np.float32)),
+            "executed": codec.pack_array(np.asarray(self.executed, dtype=np.float32)),
+            "reward": self.reward,
+            "layers_lifted": self.layers_lifted,
+            "started_at": self.started_at,
+            "finished_at": self.finished_at,
+        }
+
+    @classmethod
+    def from_body(cls, obj: Mapping[str, Any]) -> Episode:
+        outer_raw = codec.unpack_array(require(obj, "outer_raw"), "outer_raw", dtype="float32", shape=(1,))
+        inner_raw = codec.unpack_array(require(obj, "inner_raw"), "inner_raw", dtype="float32", shape=(4,))
+        for name, arr in (("outer_raw", outer_raw), ("inner_raw", inner_raw)):
+            if np.abs(arr).max() > 1.0 + 1e-6:
+                raise WireError("out_of_range", f"{name}: raw policy output outside [-1, 1]")
+        started = _timestamp(require(obj, "started_at"), "started_at")
+        finished = _timestamp(require(obj, "finished_at"), "finished_at")
+        if finished < started:
+            raise WireError("out_of_range", "finished_at precedes started_at")
+        return cls(
+            cell_id=_ident(require(obj, "cell_id"), "cell_id"),
+            episode_id=_uuid(require(obj, "episode_id"), "episode_id"),
+            seq=integer(require(obj, "seq"), "seq", lo=0, hi=2**53),
+            policy_version=integer(require(obj, "policy_version"), "policy_version", lo=0, hi=2**53),
+            mode=_enum(Mode, require(obj, "mode"), "mode"),
+            scene=SceneTags.from_body(require(obj, "scene")),
+            outer_obs=Observation.from_body(require(obj, "outer_obs"), "outer_obs"),
+            outer_raw=outer_raw,
+            selection=integer(require(obj, "selection"), "selection", lo=0, hi=1),
+            inner_obs=Observation.from_body(require(obj, "inner_obs"), "inner_obs"),
+            inner_raw=inner_raw,
+            command=codec.unpack_array(require(obj, "command"), "command", dtype="float32", shape=(4,)),
+            executed=codec.unpack_array(require(obj, "executed"), "executed", dtype="float32", shape=(4,)),
+            reward=_optional(require(obj, "reward"), finite_float, "reward", lo=0.0, hi=1.0),
+            layers_lifted=_optional(require(obj, "layers_lifted"), integer, "layers_lifted", lo=0, hi=10_000),
+            started_at=started,
+            finished_at=finished,
+        )
+
+
+def tensors_sha256(blob: bytes) -> str:
+    return hashlib.sha256(blob).hexdigest()
+
+
+@dataclass(frozen=True)
+class PolicyParams(Message):
+    """A versioned set of policy weights as safetensors bytes, checked by sha256 on decode."""
+
+    TYPE: ClassVar[str] = "policy_params"
+    version: int
+    created_at: float
+    sha256: str
+    tensors: bytes
+    variant: str = "ours"
+    updates: int = 0
+
+    @classmethod
+    def build(
+        cls, version: int, arrays: Mapping[str, np.ndarray], *, variant: str, updates: int, created_at: float
+    ) -> PolicyParams:
+        blob = safetensors.numpy.save(dict(arrays))
+        return cls(version, created_at, tensors_sha256(blob), blob, variant, updates)
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The tensors, parsed by safetensors (no code execution possible)."""
+        return safetensors.numpy.load(self.tensors)
+
+    def body(self) -> dict[str, Any]:
+        return {
+            "version": self.version,
+            "created_at": self.created_at,
+            "sha256": self.sha256,
+            "tensors": self.tensors,
+            "variant": self.variant,
+            "updates": self.updates,
+        }
+
+    @classmethod
+    def from_body(cls, obj: Mapping[str, Any]) -> PolicyParams:
+        blob = require(obj, "tensors")
+        if not isinstance(blob, bytes):
+            raise WireError("bad_field", "tensors: expected bytes")
+        if len(blob) > MAX_PARAMS_BYTES:
+            raise WireError("too_large", f"tensors: {len(blob)} bytes exceed {MAX_PARAMS_BYTES}")
+        digest = text(require(obj, "sha256"), "sha256", max_len=64)
+        if not _SHA256.match(digest):
+            raise WireError("bad_field", "sha256: expected 64 lowercase hex digits")
+        if tensors_sha256(blob) != digest:
+            raise WireError("bad_checksum", "sha256 does not match the tensors")
+        try:
+            arrays = safetensors.numpy.load(blob)
+        except Exception as exc:
+            raise WireError("bad_tensors", f"tensors are not valid safetensors ({exc})") from None
+        for name, arr in arrays.items():
+            if arr.dtype.kind == "f" and not np.isfinite(arr).all():
+                raise WireError("not_finite", f"tensor {name} contains NaN or infinity")
+        return cls(
+            version=integer(require(obj, "version"), "version", lo=0, hi=2**53),
+            created_at=_timestamp(require(obj, "created_at"), "created_at"),
+            sha256=digest,
+            tensors=blob,
+            variant=text(require(obj, "variant"), "variant", max_len=32),
+            updates=integer(require(obj, "updates"), "updates", lo=0, hi=2**53),
+        )
+
+
+@dataclass(frozen=True)
+class CellStatus(Message):
+    """A cell's heartbeat."""
+
+    TYPE: ClassVar[str] = "cell_status"
+    cell_id: str
+    state: CellState
+    mode: Mode
+    episodes_done: int
+    spool_pending: int
+    policy_version: int | None
+    success_rate: float | None
+    last_error: str | None
+    sent_at: float
+
+    def body(self) -> dict[str, Any]:
+        return {
+            "cell_id": self.cell_id,
+            "state": self.state.value,
+            "mode": self.mode.value,
+            "episodes_done": self.episodes_done,
+            "spool_pending": self.spool_pending,
+            "policy_version": self.policy_version,
+            "success_rate": self.success_rate,
+            "last_error": self.last_error,
+            "sent_at": self.sent_at,
+        }
+
+    @classmethod
+    def from_body(cls, obj: Mapping[str, Any]) -> CellStatus:
+        return cls(
+            cell_id=_ident(require(obj, "cell_id"), "cell_id"),
+            state=_enum(CellState, require(obj, "state"), "state"),
+            mode=_enum(Mode, require(obj, "mode"), "mode"),
+            episodes_done=integer(require(obj, "episodes_done"), "episodes_done", lo=0),
+            spool_pending=integer(require(obj, "spool_pending"), "spool_pending", lo=0),
+            policy_version=_optional(require(obj, "policy_version"), integer, "policy_version", lo=0),
+            success_rate=_optional(
+                require(obj, "success_rate"), finite_float, "success_rate", lo=0.0, hi=1.0
+            ),
+            last_error=_optional(
+                require(obj, "last_error"), text, "last_error", max_len=2000, allow_empty=True
+            ),
+            sent_at=_timestamp(require(obj, "sent_at"), "sent_at"),
+        )
+
+
+@dataclass(frozen=True)
+class LearnerStatus(Message):
+    """The learner's heartbeat."""
+
+    TYPE: ClassVar[str] = "learner_status"
+    version: int
+    updates: int
+    buffer_size: int
+    episodes_stored: int
+    duplicates_dropped: int
+    rejected: dict[str, int]
+    ingest_per_s: float
+    paused: bool
+    sent_at: float
+
+    def body(self) -> dict[str, Any]:
+        return {
+            "version": self.version,
+            "updates": self.updates,
+            "buffer_size": self.buffer_size,
+            "episodes_stored": self.episodes_stored,
+            "duplicates_dropped": self.duplicates_dropped,
+            "rejected": dict(self.rejected),
+            "ingest_per_s": self.ingest_per_s,
+            "paused": self.paused,
+            "sent_at": self.sent_at,
+        }
+
+    @classmethod
+    def from_body(cls, obj: Mapping[str, Any]) -> LearnerStatus:
+        rejected = require(obj, "rejected")
+        if not isinstance(rejected, Mapping) or len(rejected) > 64:
+            raise WireError("bad_field", "rejected: expected a map of at most 64 reasons")
+        paused = require(obj, "paused")
+        if not isinstance(paused, bool):
+            raise WireError("bad_field", "paused: expected a boolean")
+        return cls(
+            version=integer(require(obj, "version"), "version", lo=0),
+            updates=integer(require(obj, "updates"), "updates", lo=0),
+            buffer_size=integer(require(obj, "buffer_size"), "buffer_size", lo=0),
+            episodes_stored=integer(require(obj, "episodes_stored"), "episodes_stored", lo=0),
+            duplicates_dropped=integer(require(obj, "duplicates_dropped"), "duplicates_dropped", lo=0),
+            rejected={
+                text(k, "rejected key", max_len=64): integer(v, f"rejected.{k}", lo=0)
+                for k, v in rejected.items()
+            },
+            ingest_per_s=finite_float(require(obj, "ingest_per_s"), "ingest_per_s", lo=0.0),
+            paused=paused,
+            sent_at=_timestamp(require(obj, "sent_at"), "sent_at"),
+        )
+
+
+@dataclass(frozen=True)
+class Control(Message):
+    """An operator's command to one cell or to all of them."""
+
+    TYPE: ClassVar[str] = "control"
+    command: ControlCommand
+    issued_at: float
+    mode: Mode | None = None
+    reason: str = ""
+
+    def __post_init__(self) -> None:
+        if (self.command is ControlCommand.MODE) != (self.mode is not None):
+            raise ValueError("mode is required with the mode command and only with it")
+
+    def body(self) -> dict[str, Any]:
+        return {
+            "command": self.command.value,
+            "issued_at": self.issued_at,
+            "mode": None if self.mode is None else self.mode.value,
+            "reason": self.reason,
+        }
+
+    @classmethod
+    def from_body(cls, obj: Mapping[str, Any]) -> Control:
+        command = _enum(ControlCommand, require(obj, "command"), "command")
+        mode_raw = require(obj, "mode")
+        mode = None if mode_raw is None else _enum(Mode, mode_raw, "mode")
+        if (command is ControlCommand.MODE) != (mode is not None):
+            raise WireError("bad_field", "mode is required with the mode command and only with it")
+        return cls(
+            command=command,
+            issued_at=_timestamp(require(obj, "issued_at"), "issued_at"),
+            mode=mode,
+            reason=text(require(obj, "reason"), "reason", max_len=500, allow_empty=True),
+        )
+
+
+@dataclass(frozen=True)
+class EpisodeAck(Message):
+    """The learner's reply to an episode query, sent only after the episode is durably stored."""
+
+    TYPE: ClassVar[str] = "episode_ack"
+    episode_id: str
+    status: AckStatus
+    detail: str = ""
+
+    def body(self) -> dict[str, Any]:
+        return {"episode_id": self.episode_id, "status": self.status.value, "detail": self.detail}
+
+    @classmethod
+    def from_body(cls, obj: Mapping[str, Any]) -> EpisodeAck:
+        return cls(
+            episode_id=text(require(obj, "episode_id"), "episode_id", max_len=64, allow_empty=True),
+            status=_enum(AckStatus, require(obj, "status"), "status"),
+            detail=text(require(obj, "detail"), "detail", max_len=2000, allow_empty=True),
+        )
+
+
+@dataclass(frozen=True)
+class RewardRequest(Message):
+    """A cell asks the reward service to judge its post-grasp observation."""
+
+    TYPE: ClassVar[str] = "reward_request"
+    cell_id: str
+    episode_id: str
+    stack_id: str
+    material: str
+    layer_index: int
+    stack_layers: int
+    reported_layers: int | None = None  # what a simulated cell knows; real cells send None
+    image: np.ndarray | None = field(default=None)  # post-grasp colour (H, W, 3) uint8
+
+    def body(self) -> dict[str, Any]:
+        return {
+            "cell_id": self.cell_id,
+            "episode_id": self.episode_id,
+            "stack_id": self.stack_id,
+            "material": self.material,
+            "layer_index": self.layer_index,
+            "stack_layers": self.stack_layers,
+            "reported_layers": self.reported_layers,
+            "image": None if self.image is None else codec.pack_array(self.image),
+        }
+
+    @classmethod
+    def from_body(cls, obj: Mapping[str, Any]) -> RewardRequest:
+        img = require(obj, "image")
+        return cls(
+            cell_id=_ident(require(obj, "cell_id"), "cell_id"),
+            episode_id=_uuid(require(obj, "episode_id"), "episode_id"),
+            stack_id=_ident(require(obj, "stack_id"), "stack_id"),
+            material=_ident(require(obj, "material"), "material"),
+            layer_index=integer(require(obj, "layer_index"), "layer_index", lo=0, hi=1_000_000),
+            stack_layers=integer(require(obj, "stack_layers"), "stack_layers", lo=1, hi=1_000_000),
+            reported_layers=_optional(
+                require(obj, "reported_layers"), integer, "reported_layers", lo=0, hi=10_000
+            ),
+            image=None if img is None else codec.unpack_array(img, "image", dtype="uint8", shape=(-1, -1, 3)),
+        )
+
+
+@dataclass(frozen=True)
+class RewardReply(Message):
+    """The reward service's judgement; reward None means it could not tell."""
+
+    TYPE: ClassVar[str] = "reward_reply"
+    episode_id: str
+    reward: float | None
+    layers_lifted: int | None
+    identity: str | None
+    reset: bool
+    detail: str = ""
+
+    def body(self) -> dict[str, Any]:
+        return {
+            "episode_id": self.episode_id,
+            "reward": self.reward,
+            "layers_lifted": self.layers_lifted,
+            "identity": self.identity,
+            "reset": self.reset,
+            "detail": self.detail,
+        }
+
+    @classmethod
+    def from_body(cls, obj: Mapping[str, Any]) -> RewardReply:
+        reset = require(obj, "reset")
+        if not isinstance(reset, bool):
+            raise WireError("bad_field", "reset: expected a boolean")
+        return cls(
+            episode_id=_uuid(require(obj, "episode_id"), "episode_id"),
+            reward=_optional(require(obj, "reward"), finite_float, "reward", lo=0.0, hi=1.0),
+            layers_lifted=_optional(require(obj, "layers_lifted"), integer, "layers_lifted", lo=0, hi=10_000),
+            identity=_optional(require(obj, "identity"), text, "identity", max_len=256),
+            reset=reset,
+            detail=text(require(obj, "detail"), "detail", max_len=2000, allow_empty=True),
+        )

@@ -1,0 +1,38 @@
+"""The one place that turns a ZenohConfig into a zenoh.Config and opens sessions."""
+
+from __future__ import annotations
+
+import json
+
+import zenoh
+
+from shared.config import ZenohConfig
+
+_logging_ready = False
+
+
+def build_zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
+    """Peer mode on explicit endpoints with multicast scouting off, or client mode against routers."""
+    c = zenoh.Config()
+    c.insert_json5("mode", json.dumps(cfg.mode))
+    c.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+    c.insert_json5("connect/endpoints", json.dumps(cfg.connect))
+    if cfg.mode == "peer":
+        c.insert_json5("listen/endpoints", json.dumps(cfg.listen))
+    else:
+        c.insert_json5("listen/endpoints", "[]")
+    if cfg.user is not None:
+        c.insert_json5(
+            "transport/auth/usrpwd",
+            json.dumps({"user": cfg.user, "password": cfg.password or ""}),
+        )
+    return c
+
+
+def open_session(cfg: ZenohConfig) -> zenoh.Session:
+    """Open a session (the caller closes it, ideally in a ``with`` block)."""
+    global _logging_ready
+    if not _logging_ready:
+        zenoh.init_log_from_env_or("error")
+        _logging_ready = True
+    return zenoh.open(build_zenoh_config(cfg.with_env()))
