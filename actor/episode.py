@@ -17,7 +17,7 @@ from actor.slip import Slip, depth_crop, plan_slip
 from hardware.arm.base import Pose
 from hardware.camera.base import RGBDFrame
 from hardware.cell import Cell, SceneInfo
-from shared.messages import Episode, Mode, Observation, RewardReply, SceneTags
+from shared.messages import Episode, Mode, Observation, RewardReply, SceneTags, SlipInfo
 from shared.policy import DualPolicy
 from shared.spaces import OBS_BOUND, Selection, aux_inner, aux_outer, discretize, select
 
@@ -121,6 +121,11 @@ def run_trial(
         layers_lifted=None if reply is None else reply.layers_lifted,
         started_at=started,
         finished_at=time.time(),
+        slip=SlipInfo(
+            slip.u, slip.v, slip.direction_deg, slip.affordance, slip.point_world.astype(np.float32)
+        ),
+        identity=None if reply is None else reply.identity,
+        reward_confidence=None if reply is None else reply.confidence,
     )
     after_scene = cell.scene()
     reset = (reply is not None and reply.reset) or after_scene.layer_index >= after_scene.stack_layers

@@ -209,6 +209,40 @@ class SceneTags:
 
 
 @dataclass(frozen=True)
+class SlipInfo:
+    """Where and in which direction the slip went, as the slip module chose it."""
+
+    u: int  # pixel column in the pre-grasp colour image
+    v: int  # pixel row
+    direction_deg: float  # slip direction = hand yaw in the world frame, counter-clockwise from +x
+    affordance: float  # the slip network's value at the chosen pixel, 0..1
+    point: np.ndarray  # (3,) float32 slip point in the world frame, metres
+
+    def body(self) -> dict[str, Any]:
+        return {
+            "u": self.u,
+            "v": self.v,
+            "direction_deg": self.direction_deg,
+            "affordance": self.affordance,
+            "point": codec.pack_array(np.asarray(self.point, dtype=np.float32)),
+        }
+
+    @classmethod
+    def from_body(cls, obj: Any) -> SlipInfo:
+        if not isinstance(obj, Mapping):
+            raise WireError("bad_field", "slip: expected a map")
+        return cls(
+            u=integer(require(obj, "u"), "slip.u", lo=0, hi=100_000),
+            v=integer(require(obj, "v"), "slip.v", lo=0, hi=100_000),
+            direction_deg=finite_float(
+                require(obj, "direction_deg"), "slip.direction_deg", lo=-360.0, hi=360.0
+            ),
+            affordance=finite_float(require(obj, "affordance"), "slip.affordance", lo=0.0, hi=1.0),
+            point=codec.unpack_array(require(obj, "point"), "slip.point", dtype="float32", shape=(3,)),
+        )
+
+
+@dataclass(frozen=True)
 class Episode(Message):
     """One finished trial: what was observed, chosen and commanded, and what it earned."""
 
@@ -230,6 +264,9 @@ class Episode(Message):
     layers_lifted: int | None
     started_at: float
     finished_at: float
+    slip: SlipInfo | None = None  # None only for episodes that did not use the slip module
+    identity: str | None = None  # the layer identity the reward service read after the grasp
+    reward_confidence: float | None = None  # the reward service's confidence in the reading, 0..1
 
     def body(self) -> dict[str, Any]:
         return {
@@ -250,6 +287,9 @@ class Episode(Message):
             "layers_lifted": self.layers_lifted,
             "started_at": self.started_at,
             "finished_at": self.finished_at,
+            "slip": None if self.slip is None else self.slip.body(),
+            "identity": self.identity,
+            "reward_confidence": self.reward_confidence,
         }
 
     @classmethod
@@ -281,6 +321,11 @@ class Episode(Message):
             layers_lifted=_optional(require(obj, "layers_lifted"), integer, "layers_lifted", lo=0, hi=10_000),
             started_at=started,
             finished_at=finished,
+            slip=None if obj.get("slip") is None else SlipInfo.from_body(obj["slip"]),
+            identity=_optional(obj.get("identity"), text, "identity", max_len=256),
+            reward_confidence=_optional(
+                obj.get("reward_confidence"), finite_float, "reward_confidence", lo=0.0, hi=1.0
+            ),
         )
 
 
@@ -561,6 +606,7 @@ class RewardReply(Message):
     identity: str | None
     reset: bool
     detail: str = ""
+    confidence: float | None = None  # 0..1; None when nothing was read
 
     def body(self) -> dict[str, Any]:
         return {
@@ -570,6 +616,7 @@ class RewardReply(Message):
             "identity": self.identity,
             "reset": self.reset,
             "detail": self.detail,
+            "confidence": self.confidence,
         }
 
     @classmethod
@@ -584,4 +631,5 @@ class RewardReply(Message):
             identity=_optional(require(obj, "identity"), text, "identity", max_len=256),
             reset=reset,
             detail=text(require(obj, "detail"), "detail", max_len=2000, allow_empty=True),
+            confidence=_optional(obj.get("confidence"), finite_float, "confidence", lo=0.0, hi=1.0),
         )

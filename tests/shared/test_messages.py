@@ -340,9 +340,23 @@ def test_every_message_refuses_to_decode_as_another_type(name: str) -> None:
 # missing fields
 
 
-@pytest.mark.parametrize("key", [k for k in wire(make_episode()) if k not in ("type", "schema")])
+#: Fields added in a minor version: absent means None, so older senders stay readable.
+OPTIONAL_FIELDS = {"episode": {"slip", "identity", "reward_confidence"}, "reward_reply": {"confidence"}}
+
+
+@pytest.mark.parametrize(
+    "key", [k for k in wire(make_episode()) if k not in ("type", "schema", *OPTIONAL_FIELDS["episode"])]
+)
 def test_episode_missing_each_field(key: str) -> None:
     assert episode_reason((key,), _DELETE) == "missing_field"
+
+
+@pytest.mark.parametrize("key", sorted(OPTIONAL_FIELDS["episode"]))
+def test_episode_optional_fields_may_be_absent(key: str) -> None:
+    body = wire(make_episode())
+    del body[key]
+    ep = decode(Episode, msgpack.packb(body, use_bin_type=True))
+    assert getattr(ep, key) is None
 
 
 @pytest.mark.parametrize("key", ["material", "stack_id", "tilt_deg", "layer_index"])
@@ -363,7 +377,7 @@ def test_observation_missing_each_entry(loop: str, key: str) -> None:
         for n, m in sample_messages().items()
         if n != "episode"
         for k in wire(m)
-        if k not in ("type", "schema")
+        if k not in ("type", "schema", *OPTIONAL_FIELDS.get(n, ()))
     ],
 )
 def test_other_messages_missing_each_field(name: str, key: str) -> None:
