@@ -6,10 +6,11 @@ import logging
 import threading
 import time
 from collections import Counter
+from typing import Any
 
 import zenoh
 
-from actor.spool import Spool
+from actor.spool import Pending, Spool
 from shared import keys
 from shared.codec import WireError
 from shared.messages import AckStatus, EpisodeAck, decode
@@ -18,10 +19,16 @@ log = logging.getLogger("ltdom.actor.sender")
 
 
 class EpisodeSender:
-    """Oldest first, one query per episode, exponential back-off while the learner does not answer."""
+    """Oldest first, one query per episode with up to ``window`` in flight, back-off while nobody answers."""
 
     def __init__(
-        self, session: zenoh.Session, spool: Spool, cell_id: str, ack_timeout_s: float, drain_timeout_s: float
+        self,
+        session: zenoh.Session,
+        spool: Spool,
+        cell_id: str,
+        ack_timeout_s: float,
+        drain_timeout_s: float,
+        window: int = 8,
     ) -> None:
         self.session = session
         self.spool = spool
@@ -31,6 +38,7 @@ class EpisodeSender:
         self.wake = threading.Event()
         self.rejected: Counter[str] = Counter()
         self.acked = 0
+        self.window = window
 
     def run(self, stop: threading.Event, producer_done: threading.Event) -> None:
         """Send until ``stop``; then keep draining for up to drain_timeout_s once the producer is done."""
@@ -41,7 +49,7 @@ class EpisodeSender:
                 drain_deadline = drain_deadline or time.time() + self.drain_timeout_s
                 if time.time() > drain_deadline:
                     break
-            batch = self.spool.pending(8)
+            batch = self.spool.pending(self.window)
             if not batch:
                 if stop.is_set() and producer_done.is_set():
                     break
@@ -49,14 +57,14 @@ class EpisodeSender:
                 self.wake.clear()
                 continue
             progressed = False
-            for item in batch:
+            in_flight = [(item, self.start(item)) for item in batch]
+            for item, replies in in_flight:
                 self.spool.mark_attempt(item.episode_id)
-                ack = self.send_one(item.payload)
-                if ack is None:
-                    break
-                if ack.episode_id not in ("", item.episode_id):
-                    log.error("ack for %s while sending %s: ignoring", ack.episode_id, item.episode_id)
-                    break
+                ack = self.finish(replies)
+                if ack is None or ack.episode_id not in ("", item.episode_id):
+                    if ack is not None:
+                        log.error("ack for %s while sending %s: ignoring", ack.episode_id, item.episode_id)
+                    continue
                 if ack.status in (AckStatus.STORED, AckStatus.DUPLICATE):
                     self.spool.ack(item.episode_id)
                     self.acked += 1
@@ -72,9 +80,19 @@ class EpisodeSender:
                 stop.wait(backoff)
                 backoff = min(backoff * 2, 5.0)
 
-    def send_one(self, payload: bytes) -> EpisodeAck | None:
+    def start(self, item: Pending) -> Any:
+        """Send one episode's query now; its replies are collected by ``finish``."""
         try:
-            for reply in self.session.get(self.key, payload=payload, timeout=self.ack_timeout_s):
+            return self.session.get(self.key, payload=item.payload, timeout=self.ack_timeout_s)
+        except zenoh.ZError as exc:
+            log.warning("sending episode failed: %s", exc)
+            return None
+
+    def finish(self, replies: Any) -> EpisodeAck | None:
+        if replies is None:
+            return None
+        try:
+            for reply in replies:
                 if reply.ok is None:
                     continue
                 try:

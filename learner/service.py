@@ -50,6 +50,7 @@ class Learner:
         self.latest_params: bytes | None = None
         self.updates_at_publish = self.sac.updates
         self.since_checkpoint = 0
+        self.train_debt = 0
         self.ingest_times: deque[float] = deque(maxlen=200)
         self.rec = Recorder("learner", cfg.recording_id, cfg.recording)
 
@@ -181,16 +182,19 @@ class Learner:
             next_beat = 0.0
             try:
                 while not self.stop.is_set():
-                    batch = self._drain(episodes_q)
-                    new = self.ingest(batch)
-                    if new:
-                        self.since_checkpoint += new
-                        losses = self.sac.train(self.cfg.sac.gradient_steps * new)
-                        self._log_losses(losses)
+                    # acks never wait for training: ingest first, then at most one gradient step per loop
+                    new = self.ingest(self._drain(episodes_q, block=self.train_debt == 0))
+                    self.since_checkpoint += new
+                    self.train_debt += self.cfg.sac.gradient_steps * new
+                    if self.train_debt and self.sac.buffer_size >= max(self.cfg.sac.learning_starts, 1):
+                        self._log_losses(self.sac.train(1))
+                        self.train_debt -= 1
                         if self.sac.updates - self.updates_at_publish >= self.cfg.publish_every_updates:
                             self.publish(session)
-                        if self.since_checkpoint >= self.cfg.checkpoint_every_episodes:
-                            self.checkpoint()
+                    elif self.train_debt:
+                        self.train_debt = 0  # before learning_starts, gradient steps are not owed
+                    if self.since_checkpoint >= self.cfg.checkpoint_every_episodes:
+                        self.checkpoint()
                     now = time.time()
                     if now >= next_beat:
                         session.put(keys.LEARNER_STATUS, encode(self.status()))
@@ -205,9 +209,10 @@ class Learner:
         self.rec.flush()
         self.store.close()
 
-    def _drain(self, q: zenoh.Queryable[Any]) -> list[zenoh.Query]:
+    def _drain(self, q: zenoh.Queryable[Any], block: bool) -> list[zenoh.Query]:
+        """Take the queries waiting now; when idle (``block``), wait up to 50 ms for the first one."""
         batch: list[zenoh.Query] = []
-        deadline = time.time() + 0.05
+        deadline = time.time() + (0.05 if block else 0.0)
         while len(batch) < self.cfg.max_batch:
             item = q.try_recv()
             if item is None:
