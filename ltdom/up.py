@@ -107,19 +107,24 @@ class Fleet:
         return out
 
     def spawn(self) -> None:
-        env = {**os.environ, "RERUN_TELEMETRY_DISABLED": "1", "OMP_NUM_THREADS": "1"}
         for name, cfg in self.configs().items():
             path = self.dir / f"{name}.json"
             path.write_text(json.dumps(cfg, indent=2))
-            service = "actor" if name.startswith("cell-") else name
-            log = open(self.dir / f"{name}.log", "wb")
-            self.procs[name] = subprocess.Popen(
-                [sys.executable, "-m", "ltdom", service, "--config", str(path)],
-                stdout=log,
-                stderr=subprocess.STDOUT,
-                env=env,
-                start_new_session=True,
-            )
+            self.spawn_one(name)
+
+    def command(self, name: str) -> list[str]:
+        """The command line that runs one of the fleet's services from its config file."""
+        service = "actor" if name.startswith("cell-") else name
+        return [sys.executable, "-m", "ltdom", service, "--config", str(self.dir / f"{name}.json")]
+
+    def spawn_one(self, name: str) -> None:
+        """Start (or restart) one service; its log is appended to, so restarts keep their history."""
+        env = {**os.environ, "RERUN_TELEMETRY_DISABLED": "1", "OMP_NUM_THREADS": "1"}
+        log = open(self.dir / f"{name}.log", "ab")
+        self.procs[name] = subprocess.Popen(
+            self.command(name), stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True
+        )
+        log.close()
 
     def on_cell(self, sample: Any) -> None:
         try:
