@@ -41,12 +41,16 @@ class ActorConfig(StrictModel):
     """Seconds between CellStatus heartbeats."""
     seed: int = 0
     """Seed for exploration sampling."""
+    min_episode_s: float = Field(0.0, ge=0)
+    """Pace episodes to last at least this long (for simulated cells; a real robot sets its own pace)."""
     torch_threads: int = Field(1, ge=1)
     """CPU threads for torch inference."""
     recording: Path | None = None
     """Rerun .rrd file to write; none when unset."""
     recording_id: str = "ltdom"
     """Rerun recording id shared by every process of one run."""
+    viewer_url: str | None = None
+    """Also stream the Rerun recording live to this viewer's gRPC proxy, e.g. rerun+http://127.0.0.1:9876/proxy."""
 
     @field_validator("cell_id")
     @classmethod

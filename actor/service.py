@@ -9,7 +9,6 @@ import threading
 import time
 from collections import Counter, deque
 
-import cv2
 import numpy as np
 import rerun as rr
 import torch
@@ -17,6 +16,7 @@ import zenoh
 
 from actor.config import ActorConfig
 from actor.episode import Trial, run_trial
+from actor.rerun_log import log_trial
 from actor.sender import EpisodeSender
 from actor.spool import Spool
 from hardware.cell import Cell, SceneInfo
@@ -80,10 +80,12 @@ class Actor:
         self.rewards: deque[float] = deque(maxlen=100)
         self.policy = DualPolicy(cfg.sac, seed=cfg.seed)
         self.rejected: Counter[str] = Counter()
+        self.sender: EpisodeSender | None = None
         self.producer_done = threading.Event()
         self.finished = threading.Event()
         self.episodes_this_run = 0
-        self.rec = Recorder(f"cell-{cfg.cell_id}", cfg.recording_id, cfg.recording)
+        self.rec = Recorder(f"cell-{cfg.cell_id}", cfg.recording_id, cfg.recording, cfg.viewer_url)
+        self.beat_now = threading.Event()
 
     # --- Zenoh callbacks (run on Zenoh threads: keep them short) ------------------------------------------
 
@@ -125,6 +127,8 @@ class Actor:
             except queue.Empty:
                 return
             log.info("cell %s: control %s %s", self.cfg.cell_id, c.command.value, c.reason)
+            self._log_event(f"control: {c.command.value}{f' {c.mode.value}' if c.mode else ''} {c.reason}".strip())
+            self.beat_now.set()
             if c.command is ControlCommand.PAUSE:
                 self.paused = True
             elif c.command is ControlCommand.RESUME:
@@ -137,6 +141,10 @@ class Actor:
     def _reset(self, cell: Cell) -> None:
         self.state = CellState.RESETTING
         cell.recycler.reset()
+
+    def _wake_sender(self) -> None:
+        if self.sender is not None:
+            self.sender.wake.set()
 
     # --- reward -------------------------------------------------------------------------------------------
 
@@ -187,6 +195,7 @@ class Actor:
             success_rate=float(np.mean(self.rewards)) if self.rewards else None,
             last_error=self.last_error,
             sent_at=time.time(),
+            rejected=dict(self.rejected + self.params.rejected + (self.sender.rejected if self.sender else Counter())),
         )
 
     def _heartbeat(self, session: zenoh.Session, spool: Spool) -> None:
@@ -196,7 +205,8 @@ class Actor:
                 session.put(key, encode(self.status(spool)))
             except Exception as exc:  # a heartbeat must never kill the cell
                 log.warning("heartbeat failed: %s", exc)
-            self.finished.wait(self.cfg.heartbeat_s)
+            self.beat_now.wait(self.cfg.heartbeat_s)
+            self.beat_now.clear()
 
     # --- main loop ----------------------------------------------------------------------------------------
 
@@ -234,18 +244,19 @@ class Actor:
                 raise
             finally:
                 self.producer_done.set()
-                self.sender.wake.set()
+                self._wake_sender()
                 self.stop.set()
                 sender.join(timeout=self.cfg.drain_timeout_s + self.cfg.ack_timeout_s + 1)
                 if self.state is not CellState.ERROR:
                     self.state = CellState.STOPPED
                 self.finished.set()
+                self.beat_now.set()
                 beat.join(timeout=2)
                 session.put(keys.cell_status(cid), encode(self.status(spool)))
                 token.undeclare()
                 for sub in subscribers:
                     sub.undeclare()
-        self.rec.flush()
+        self.rec.close()
 
     def _loop(self, session: zenoh.Session, spool: Spool, cell: Cell, reward_fn) -> None:  # type: ignore[no-untyped-def]
         cid = self.cfg.cell_id
@@ -254,7 +265,9 @@ class Actor:
                 break
             self._apply_controls(cell)
             if self.paused:
-                self.state = CellState.PAUSED
+                if self.state is not CellState.PAUSED:
+                    self.state = CellState.PAUSED
+                    self.beat_now.set()
                 self.stop.wait(0.1)
                 continue
             self._swap_params()
@@ -264,6 +277,7 @@ class Actor:
                 continue
             self.state = CellState.RUNNING
             seq = spool.next_seq()
+            paced_until = time.monotonic() + self.cfg.min_episode_s
             try:
                 trial = run_trial(
                     cell, self.policy, cell_id=cid, seq=seq, mode=self.mode, reward_fn=reward_fn
@@ -278,38 +292,20 @@ class Actor:
                 self.stop.wait(0.2)
                 continue
             spool.add(trial.episode.episode_id, seq, encode(trial.episode))
-            self.sender.wake.set()
+            self._wake_sender()
             self.episodes_this_run += 1
             if trial.episode.reward is not None:
                 self.rewards.append(trial.episode.reward)
             self._log_trial(trial)
             if trial.reset:
                 self._reset(cell)
+            self.stop.wait(max(0.0, paced_until - time.monotonic()))
+
+    def _log_event(self, text: str) -> None:
+        self.rec.log(f"cells/{self.cfg.cell_id}/log", rr.TextLog(text, level="INFO"))
 
     def _log_trial(self, trial: Trial) -> None:
-        ep = trial.episode
-        base = f"cells/{ep.cell_id}"
-        rec = self.rec
-        rec.set_time("episode", sequence=ep.seq)
-        ok, jpg = cv2.imencode(
-            ".jpg", cv2.cvtColor(trial.before.color, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 70]
-        )
-        if ok:
-            rec.log(f"{base}/camera/color", rr.EncodedImage(contents=jpg.tobytes(), media_type="image/jpeg"))
-        rec.log(f"{base}/camera/slip", rr.Points2D([[trial.slip.u, trial.slip.v]], radii=6.0))
-        rec.log(f"{base}/vis/depth_crop", rr.DepthImage(ep.outer_obs.vis[0], meter=1000.0))
-        for finger, field in (("index", ep.outer_obs.ind), ("thumb", ep.outer_obs.thu)):
-            for ch, name in enumerate(("alpha", "beta", "gamma")):
-                rec.log(f"{base}/tactile/{finger}/{name}", rr.Image(field[ch]))
-        for i, name in enumerate(("f_alpha", "f_beta", "f_gamma", "m_alpha", "m_beta", "m_gamma")):
-            rec.scalar(f"{base}/ft/{name}", float(ep.outer_obs.pro[i]))
-        rec.scalar(f"{base}/outer/selection", float(ep.selection))
-        for i, name in enumerate(("x_mm", "z_mm", "theta_deg")):
-            rec.scalar(f"{base}/inner/{name}", float(ep.command[i]))
-        if ep.reward is not None:
-            rec.scalar(f"{base}/reward", ep.reward)
-        rec.scalar(f"{base}/policy_version", float(ep.policy_version))
-
+        log_trial(self.rec, trial, float(np.mean(self.rewards)) if self.rewards else None)
 
 def main(cfg: ActorConfig, stop: threading.Event | None = None) -> None:
     """Run one cell until stopped or ``max_episodes`` are done."""

@@ -17,3 +17,17 @@ class StaleData(HardwareError):
 
 class InvalidReading(HardwareError):
     """A reading arrived but is unusable (NaN, wrong shape), so it must not reach the policy."""
+
+
+class SafetyStop(HardwareError):
+    """The arm stopped for safety (robot protective/emergency stop, force or workspace limit).
+
+    reason names which limit or stop fired (e.g. "protective_stop", "force_limit"), so the actor can mark
+    the episode; detail says what was measured. Whoever raises it has already stopped the arm and deflated
+    the hand, or is about to.
+    """
+
+    def __init__(self, reason: str, detail: str = "") -> None:
+        self.reason = reason
+        self.detail = detail
+        super().__init__(f"safety stop ({reason}){': ' + detail if detail else ''}")

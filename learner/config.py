@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, SecretStr
 
 from shared.config import SACConfig, StrictModel, ZenohConfig
 
@@ -34,3 +34,11 @@ class LearnerConfig(StrictModel):
     """Rerun .rrd file to write; none when unset."""
     recording_id: str = "ltdom"
     """Rerun recording id shared by every process of one run."""
+    viewer_url: str | None = None
+    """Also stream the Rerun recording live to this viewer's gRPC proxy, e.g. rerun+http://127.0.0.1:9876/proxy."""
+    http_host: str = "127.0.0.1"
+    """Address of the HTTP status and control API; beyond loopback it requires an API token."""
+    http_port: int | None = Field(8000, ge=0, le=65535)
+    """Port of the HTTP status and control API; 0 or null disables it."""
+    api_token: SecretStr | None = None
+    """Bearer token that mutating HTTP endpoints require; the LTDOM_API_TOKEN environment variable overrides it."""

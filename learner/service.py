@@ -1,18 +1,25 @@
 """The learner process: ingests episodes over Zenoh, stores them durably, trains dual-loop SAC, publishes
-versioned parameters.
+versioned parameters, and serves the HTTP status and control API.
 
 One thread does ingest, store, train and publish in turn, so the replay buffer and the networks are never
-touched concurrently; Zenoh's own threads only queue queries and answer parameter look-ups.
+touched concurrently; Zenoh's own threads only queue queries and answer parameter look-ups, and the HTTP
+server's threads read snapshots and a read-only store connection. Every HTTP mutation that touches the
+store, the buffer or the networks (pause, resume, checkpoint, label) is a :class:`Command` that this thread
+executes between two ingest rounds.
 """
 
 from __future__ import annotations
 
+import concurrent.futures
 import logging
+import queue
 import threading
 import time
 from collections import Counter, deque
+from dataclasses import dataclass, field
 from typing import Any
 
+import rerun as rr
 import zenoh
 
 from learner.config import LearnerConfig
@@ -20,20 +27,64 @@ from learner.store import EpisodeStore
 from learner.trainer import DualSAC, set_threads
 from shared import keys
 from shared.codec import WireError
-from shared.messages import AckStatus, Episode, EpisodeAck, LearnerStatus, PolicyParams, decode, encode
+from shared.messages import (
+    AckStatus,
+    CellStatus,
+    Control,
+    Episode,
+    EpisodeAck,
+    LearnerStatus,
+    PolicyParams,
+    decode,
+    encode,
+)
 from shared.policy import VARIANT
-from shared.viz import Recorder
+from shared.viz import Recorder, blueprint
 from shared.zenoh_session import open_session
 
 log = logging.getLogger("ltdom.learner")
+
+#: Window of the rolling rates the learner logs to Rerun (success per cell and material, coarse share).
+ROLLING = 100
+
+
+class CommandError(Exception):
+    """A command the learner cannot carry out; ``status`` is the HTTP status it maps to."""
+
+    def __init__(self, status: int, message: str) -> None:
+        super().__init__(message)
+        self.status = status
+        self.message = message
+
+
+@dataclass
+class Command:
+    """A mutation requested from another thread, executed by the learner thread; the future gets the result."""
+
+    kind: str
+    args: dict[str, Any] = field(default_factory=dict)
+    future: concurrent.futures.Future[dict[str, Any]] = field(default_factory=concurrent.futures.Future)
+
+
+@dataclass(frozen=True)
+class SeenCell:
+    """The newest heartbeat of a cell and when it arrived here."""
+
+    status: CellStatus
+    received_at: float
 
 
 class Learner:
     """State of a running learner; ``run`` blocks until ``stop`` is set."""
 
     def __init__(self, cfg: LearnerConfig, stop: threading.Event | None = None) -> None:
+        from learner.http import check_exposure, resolve_token
+
         self.cfg = cfg
+        self.token = resolve_token(cfg)
+        check_exposure(cfg, self.token)  # refuses to listen beyond loopback without a token, before any work
         self.stop = stop or threading.Event()
+        self.started_at = time.time()
         self.store = EpisodeStore(cfg.data_dir / "episodes.sqlite")
         self.ckpt_dir = cfg.data_dir / "checkpoints"
         loaded = DualSAC.load(cfg.sac, self.ckpt_dir)
@@ -43,22 +94,50 @@ class Learner:
         else:
             self.sac, meta = loaded
             log.info("resumed from checkpoint at %d updates", meta.get("updates", 0))
+        self.positions: dict[str, int] = {}  # episode_id -> replay position, for labels
+        self._at_position: dict[int, str] = {}
         self.rebuilt = self._rebuild_buffer()
         self.rejected: Counter[str] = Counter()
+        self.status_rejected: Counter[str] = Counter()
         self.duplicates = self.store.get_meta("duplicates_dropped")
         self.version = self.store.get_meta("param_version", -1)
         self.latest_params: bytes | None = None
         self.updates_at_publish = self.sac.updates
         self.since_checkpoint = 0
-        self.train_debt = 0
-        self.ingest_times: deque[float] = deque(maxlen=200)
-        self.rec = Recorder("learner", cfg.recording_id, cfg.recording)
+        self.ingest_times: deque[float] = deque(maxlen=2000)
+        self.episodes_stored = self.store.count()
+        self.stored_per_cell: Counter[str] = Counter(
+            {c: int(v["episodes"]) for c, v in self.store.per_cell().items()}
+        )
+        self.labels_applied = 0
+        self.paused = False
+        self.owed_steps = 0  # gradient steps owed for episodes ingested while paused
+        self.last_checkpoint: dict[str, Any] | None = None
+        self.commands: queue.Queue[Command] = queue.Queue()
+        self.cells: dict[str, SeenCell] = {}
+        self.cells_lock = threading.Lock()
+        self.session: zenoh.Session | None = None
+        self.http_url: str | None = None
+        self._recent: dict[str, deque[float]] = {}
+        self._selections: deque[int] = deque(maxlen=ROLLING)
+        bp = blueprint(cfg.known_cells) if cfg.known_cells else None
+        self.rec = Recorder("learner", cfg.recording_id, cfg.recording, cfg.viewer_url, blueprint=bp)
+
+    def _add(self, ep: Episode, reward: float) -> int:
+        """Add to the replay buffer and remember where, forgetting whatever that slot held before."""
+        pos = self.sac.add(ep, reward)
+        old = self._at_position.pop(pos, None)
+        if old is not None:
+            self.positions.pop(old, None)
+        self.positions[ep.episode_id] = pos
+        self._at_position[pos] = ep.episode_id
+        return pos
 
     def _rebuild_buffer(self) -> int:
         n = 0
         for stored in self.store.recent(self.cfg.sac.buffer_size):
             if stored.reward is not None:
-                self.sac.add(stored.episode, stored.reward)
+                self._add(stored.episode, stored.reward)
                 n += 1
         if n:
             log.info("replay buffer rebuilt from the store: %d episodes", n)
@@ -82,7 +161,7 @@ class Learner:
         self.latest_params = blob
         self.updates_at_publish = self.sac.updates
         session.put(keys.PARAMS, blob)
-        self.rec.set_time("updates", sequence=self.sac.updates)
+        self._rec_time()
         self.rec.scalar("learner/param_version", version)
         log.info("published parameters v%d after %d updates", version, self.sac.updates)
 
@@ -132,9 +211,11 @@ class Learner:
             q.drop()
             if is_new:
                 new += 1
+                self.episodes_stored += 1
+                self.stored_per_cell[ep.cell_id] += 1
                 self.ingest_times.append(time.time())
                 if ep.reward is not None:
-                    self.sac.add(ep, ep.reward)
+                    self._add(ep, ep.reward)
                 self._log_episode(ep)
             else:
                 self.duplicates += 1
@@ -142,57 +223,184 @@ class Learner:
             self.store.set_meta("duplicates_dropped", self.duplicates)
         return new
 
+    def _rec_time(self) -> None:
+        self.rec.set_time("updates", sequence=self.sac.updates)
+        self.rec.set_time("stored", sequence=self.episodes_stored)
+
+    def _rolling(self, key: str, value: float) -> float:
+        d = self._recent.setdefault(key, deque(maxlen=ROLLING))
+        d.append(value)
+        return sum(d) / len(d)
+
     def _log_episode(self, ep: Episode) -> None:
+        if not self.rec.enabled:
+            return
+        self._rec_time()
+        self._selections.append(ep.selection)
+        self.rec.scalar("learner/coarse_share", sum(1 for s in self._selections if s == 0) / len(self._selections))
+        self.rec.scalar(f"learner/staleness/{ep.cell_id}", float(max(self.version - ep.policy_version, 0)))
         if ep.reward is None:
             return
-        self.rec.set_time("updates", sequence=self.sac.updates)
         self.rec.scalar(f"learner/reward/{ep.cell_id}", ep.reward)
+        self.rec.scalar(
+            f"learner/success_rate/cell/{ep.cell_id}", self._rolling(f"cell/{ep.cell_id}", ep.reward)
+        )
+        self.rec.scalar(
+            f"learner/success_rate/material/{ep.scene.material}",
+            self._rolling(f"material/{ep.scene.material}", ep.reward),
+        )
 
     def ingest_rate(self) -> float:
         now = time.time()
-        recent = [t for t in self.ingest_times if now - t <= 10.0]
+        recent = [t for t in list(self.ingest_times) if now - t <= 10.0]
         return len(recent) / 10.0
 
     def status(self) -> LearnerStatus:
+        """The heartbeat; built from in-memory counters only, so any thread may call it."""
         return LearnerStatus(
             version=max(self.version, 0),
             updates=self.sac.updates,
             buffer_size=self.sac.buffer_size,
-            episodes_stored=self.store.count(),
+            episodes_stored=self.episodes_stored,
             duplicates_dropped=self.duplicates,
             rejected=dict(self.rejected),
             ingest_per_s=self.ingest_rate(),
-            paused=False,
+            paused=self.paused,
             sent_at=time.time(),
         )
 
-    def checkpoint(self) -> None:
-        self.sac.save(self.ckpt_dir, {"param_version": self.version})
+    def checkpoint(self) -> dict[str, Any]:
+        path = self.sac.save(self.ckpt_dir, {"param_version": self.version})
         self.since_checkpoint = 0
+        self.last_checkpoint = {"path": str(path), "updates": self.sac.updates, "at": time.time()}
+        return self.last_checkpoint
+
+    # --- cells and control ----------------------------------------------------------------------------------
+
+    def _on_cell_status(self, sample: zenoh.Sample) -> None:
+        try:
+            st = decode(CellStatus, sample.payload.to_bytes())
+        except WireError as exc:
+            self.status_rejected[exc.reason] += 1
+            log.warning("rejected cell status on %s: %s", sample.key_expr, exc)
+            return
+        if st.cell_id != keys.last_segment(str(sample.key_expr)):
+            self.status_rejected["cell_mismatch"] += 1
+            return
+        with self.cells_lock:
+            self.cells[st.cell_id] = SeenCell(st, time.time())
+
+    def seen_cells(self) -> dict[str, SeenCell]:
+        with self.cells_lock:
+            return dict(self.cells)
+
+    def send_control(self, cell: str | None, control: Control) -> None:
+        """Put a Control message for one cell (or all); safe from any thread, Zenoh sessions are."""
+        session = self.session
+        if session is None:
+            raise CommandError(503, "the learner is not connected to Zenoh yet")
+        session.put(keys.CONTROL_ALL if cell is None else keys.control(cell), encode(control))
+        log.info("control %s sent to %s", control.command.value, cell or "all cells")
+
+    # --- commands from other threads ------------------------------------------------------------------------
+
+    def submit(self, kind: str, **args: Any) -> concurrent.futures.Future[dict[str, Any]]:
+        cmd = Command(kind, args)
+        self.commands.put(cmd)
+        return cmd.future
+
+    def _run_commands(self) -> None:
+        while True:
+            try:
+                cmd = self.commands.get_nowait()
+            except queue.Empty:
+                return
+            if not cmd.future.set_running_or_notify_cancel():
+                continue
+            try:
+                cmd.future.set_result(self._execute(cmd))
+            except Exception as exc:
+                cmd.future.set_exception(exc)
+
+    def _execute(self, cmd: Command) -> dict[str, Any]:
+        if cmd.kind == "pause":
+            self.paused = True
+            log.info("training paused (ingest and acknowledgements continue)")
+            return {"paused": True, "updates": self.sac.updates}
+        if cmd.kind == "resume":
+            self.paused = False
+            log.info("training resumed, %d gradient steps owed", self.owed_steps)
+            return {"paused": False, "updates": self.sac.updates, "owed_steps": self.owed_steps}
+        if cmd.kind == "checkpoint":
+            return self.checkpoint()
+        if cmd.kind == "label":
+            return self._label(**cmd.args)
+        raise CommandError(400, f"unknown command {cmd.kind!r}")
+
+    def _label(self, episode_id: str, reward: float, note: str = "") -> dict[str, Any]:
+        """A person sets or corrects a reward: the store changes first, then the replay buffer follows."""
+        try:
+            lab = self.store.label(episode_id, reward, "human", note)
+        except KeyError:
+            raise CommandError(404, f"no stored episode with id {episode_id!r}") from None
+        pos = self.positions.get(episode_id)
+        if pos is not None:
+            self.sac.set_reward(pos, reward)
+            buffer = "updated"
+        else:
+            pos = self._add(lab.episode, reward)
+            buffer = "added"
+        self.labels_applied += 1
+        self._rec_time()
+        ep = lab.episode
+        self.rec.log(
+            f"cells/{ep.cell_id}/log",
+            rr.TextLog(f"episode {ep.seq} relabelled {lab.previous} -> {reward:g} by a person {note}".strip()),
+        )
+        log.info("episode %s labelled %s -> %s (buffer %s at %d)", episode_id, lab.previous, reward, buffer, pos)
+        return {
+            "episode_id": episode_id,
+            "previous": lab.previous,
+            "reward": reward,
+            "label_source": "human",
+            "buffer": buffer,
+            "buffer_position": pos,
+        }
 
     # --- main loop ----------------------------------------------------------------------------------------
 
+    def _train(self, steps: int) -> None:
+        losses = self.sac.train(steps)
+        self._log_losses(losses)
+
     def run(self) -> None:
+        from learner.http import ApiServer
+
         set_threads(self.cfg.torch_threads)
         with open_session(self.cfg.zenoh) as session:
+            self.session = session
             episodes_q = session.declare_queryable(keys.EPISODES_ALL)
             latest_q = session.declare_queryable(keys.PARAMS_LATEST, self._serve_latest)
+            cells_sub = session.declare_subscriber(keys.CELL_STATUS_ALL, self._on_cell_status)
             token = session.liveliness().declare_token(keys.alive("learner"))
+            api = ApiServer.for_learner(self)
             self.publish(session)
             next_beat = 0.0
             try:
                 while not self.stop.is_set():
-                    # acks never wait for training: ingest first, then at most one gradient step per loop
-                    new = self.ingest(self._drain(episodes_q, block=self.train_debt == 0))
+                    self._run_commands()
+                    batch = self._drain(episodes_q)
+                    new = self.ingest(batch)
+                    steps = self.cfg.sac.gradient_steps * new
+                    if self.paused:
+                        self.owed_steps += steps
+                    elif steps or self.owed_steps:
+                        owed = min(self.owed_steps, self.cfg.sac.gradient_steps * self.cfg.max_batch)
+                        self.owed_steps -= owed
+                        self._train(steps + owed)
+                    if self.sac.updates - self.updates_at_publish >= self.cfg.publish_every_updates:
+                        self.publish(session)
                     self.since_checkpoint += new
-                    self.train_debt += self.cfg.sac.gradient_steps * new
-                    if self.train_debt and self.sac.buffer_size >= max(self.cfg.sac.learning_starts, 1):
-                        self._log_losses(self.sac.train(1))
-                        self.train_debt -= 1
-                        if self.sac.updates - self.updates_at_publish >= self.cfg.publish_every_updates:
-                            self.publish(session)
-                    elif self.train_debt:
-                        self.train_debt = 0  # before learning_starts, gradient steps are not owed
                     if self.since_checkpoint >= self.cfg.checkpoint_every_episodes:
                         self.checkpoint()
                     now = time.time()
@@ -200,23 +408,27 @@ class Learner:
                         session.put(keys.LEARNER_STATUS, encode(self.status()))
                         next_beat = now + self.cfg.heartbeat_s
             finally:
+                if api is not None:
+                    api.stop()
+                self._run_commands()
                 if self.since_checkpoint:
                     self.checkpoint()
                 session.put(keys.LEARNER_STATUS, encode(self.status()))
+                self.session = None
                 token.undeclare()
+                cells_sub.undeclare()
                 latest_q.undeclare()
                 episodes_q.undeclare()
-        self.rec.flush()
+        self.rec.close()
         self.store.close()
 
-    def _drain(self, q: zenoh.Queryable[Any], block: bool) -> list[zenoh.Query]:
-        """Take the queries waiting now; when idle (``block``), wait up to 50 ms for the first one."""
+    def _drain(self, q: zenoh.Queryable[Any]) -> list[zenoh.Query]:
         batch: list[zenoh.Query] = []
-        deadline = time.time() + (0.05 if block else 0.0)
+        deadline = time.time() + 0.05
         while len(batch) < self.cfg.max_batch:
             item = q.try_recv()
             if item is None:
-                if batch or time.time() >= deadline or self.stop.is_set():
+                if batch or time.time() >= deadline or self.stop.is_set() or not self.commands.empty():
                     break
                 time.sleep(0.002)
                 continue
@@ -226,9 +438,13 @@ class Learner:
     def _log_losses(self, losses: dict[str, float]) -> None:
         if not losses:
             return
-        self.rec.set_time("updates", sequence=self.sac.updates)
+        self._rec_time()
         for name, value in losses.items():
-            self.rec.scalar(f"learner/loss/{name}", value)
+            loop, _, what = name.partition("/")
+            if what == "entropy_coef":
+                self.rec.scalar(f"learner/entropy_coef/{loop}", value)
+            else:
+                self.rec.scalar(f"learner/loss/{name}", value)
 
 
 def main(cfg: LearnerConfig, stop: threading.Event | None = None) -> None:

@@ -29,7 +29,22 @@ CREATE TABLE IF NOT EXISTS episodes (
 );
 CREATE INDEX IF NOT EXISTS episodes_cell ON episodes(cell_id, seq);
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value INTEGER NOT NULL);
+CREATE TABLE IF NOT EXISTS labels (
+    id INTEGER PRIMARY KEY AUTOINCREMENT,
+    episode_id TEXT NOT NULL,
+    reward REAL NOT NULL,
+    previous REAL,
+    source TEXT NOT NULL,
+    note TEXT NOT NULL DEFAULT '',
+    labelled_at REAL NOT NULL
+);
 """
+
+#: Columns of one episode's summary row, in the order of :class:`EpisodeRow`'s fields.
+_ROW_COLUMNS = (
+    "rowid_, episode_id, cell_id, seq, policy_version, material, selection, reward, layers_lifted, label_source,"
+    " finished_at, received_at"
+)
 
 
 @dataclass(frozen=True)
@@ -38,16 +53,54 @@ class StoredEpisode:
     reward: float | None
 
 
+@dataclass(frozen=True)
+class EpisodeRow:
+    """One stored episode without its observations: what listings and labels need."""
+
+    row: int
+    episode_id: str
+    cell_id: str
+    seq: int
+    policy_version: int
+    material: str
+    selection: int
+    reward: float | None
+    layers_lifted: int | None
+    label_source: str
+    finished_at: float
+    received_at: float
+
+
+@dataclass(frozen=True)
+class Label:
+    """The outcome of labelling one episode: its reward before and after, and the full episode."""
+
+    episode: Episode
+    previous: float | None
+    reward: float
+
+
 class EpisodeStore:
     """Append-only episode storage with duplicate detection by episode_id."""
 
-    def __init__(self, path: str | Path) -> None:
+    def __init__(self, path: str | Path, readonly: bool = False) -> None:
         self.path = Path(path)
+        self.readonly = readonly
+        if readonly:
+            # a second connection for readers on other threads (the HTTP API); WAL lets it read during writes
+            self._db = sqlite3.connect(
+                f"file:{self.path}?mode=ro", uri=True, isolation_level=None, check_same_thread=False
+            )
+            return
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._db = sqlite3.connect(self.path, isolation_level=None, check_same_thread=False)
         self._db.execute("PRAGMA journal_mode=WAL")
         self._db.execute("PRAGMA synchronous=FULL")
         self._db.executescript(SCHEMA)
+
+    def reader(self) -> EpisodeStore:
+        """A read-only store on the same file, for queries from another thread."""
+        return EpisodeStore(self.path, readonly=True)
 
     def close(self) -> None:
         self._db.close()
@@ -133,3 +186,97 @@ class EpisodeStore:
 
     def episode_ids(self) -> set[str]:
         return {r[0] for r in self._db.execute("SELECT episode_id FROM episodes")}
+
+    # --- labels and queries ---------------------------------------------------------------------------------
+
+    def label(self, episode_id: str, reward: float, source: str = "human", note: str = "") -> Label:
+        """Set (or correct) an episode's reward and record who did it; raises KeyError for an unknown id."""
+        cur = self._db.cursor()
+        cur.execute("BEGIN IMMEDIATE")
+        try:
+            row = cur.execute(
+                "SELECT reward, payload FROM episodes WHERE episode_id = ?", (episode_id,)
+            ).fetchone()
+            if row is None:
+                raise KeyError(episode_id)
+            previous, payload = row
+            cur.execute(
+                "UPDATE episodes SET reward = ?, label_source = ? WHERE episode_id = ?",
+                (reward, source, episode_id),
+            )
+            cur.execute(
+                "INSERT INTO labels (episode_id, reward, previous, source, note, labelled_at) VALUES (?, ?, ?, ?, ?, ?)",
+                (episode_id, reward, previous, source, note, time.time()),
+            )
+            cur.execute("COMMIT")
+        except BaseException:
+            cur.execute("ROLLBACK")
+            raise
+        return Label(decode(Episode, payload), None if previous is None else float(previous), reward)
+
+    def labels(self, episode_id: str) -> list[dict[str, object]]:
+        """The label history of one episode, oldest first."""
+        rows = self._db.execute(
+            "SELECT reward, previous, source, note, labelled_at FROM labels WHERE episode_id = ? ORDER BY id",
+            (episode_id,),
+        )
+        return [
+            {"reward": r, "previous": p, "source": s, "note": n, "labelled_at": t} for r, p, s, n, t in rows
+        ]
+
+    def get(self, episode_id: str) -> EpisodeRow | None:
+        row = self._db.execute(
+            f"SELECT {_ROW_COLUMNS} FROM episodes WHERE episode_id = ?", (episode_id,)
+        ).fetchone()
+        return None if row is None else EpisodeRow(*row)
+
+    def query(
+        self,
+        *,
+        cell: str | None = None,
+        material: str | None = None,
+        reward: float | None = None,
+        reward_unknown: bool = False,
+        label_source: str | None = None,
+        limit: int = 50,
+    ) -> list[EpisodeRow]:
+        """The newest episodes first, filtered by cell, material, exact reward (or unknown reward), label source."""
+        where: list[str] = []
+        args: list[object] = []
+        for column, value in (("cell_id", cell), ("material", material), ("label_source", label_source)):
+            if value is not None:
+                where.append(f"{column} = ?")
+                args.append(value)
+        if reward_unknown:
+            where.append("reward IS NULL")
+        elif reward is not None:
+            where.append("reward = ?")
+            args.append(reward)
+        sql = f"SELECT {_ROW_COLUMNS} FROM episodes"
+        if where:
+            sql += " WHERE " + " AND ".join(where)
+        sql += " ORDER BY rowid_ DESC LIMIT ?"
+        args.append(limit)
+        return [EpisodeRow(*r) for r in self._db.execute(sql, args)]
+
+    def cell_stats(self, last: int = 100) -> dict[str, dict[str, float | int | None]]:
+        """Per cell: stored episodes, distinct policy versions, success rate over its newest ``last`` rewards."""
+        out: dict[str, dict[str, float | int | None]] = {}
+        for cell, info in self.per_cell().items():
+            out[cell] = {**info, "success_rate": self._rate("cell_id", cell, last)}
+        return out
+
+    def material_stats(self, last: int = 100) -> dict[str, dict[str, float | int | None]]:
+        """Per material: stored episodes and success rate over its newest ``last`` rewards."""
+        out: dict[str, dict[str, float | int | None]] = {}
+        for material, n in self._db.execute("SELECT material, COUNT(*) FROM episodes GROUP BY material"):
+            out[material] = {"episodes": int(n), "success_rate": self._rate("material", material, last)}
+        return out
+
+    def _rate(self, column: str, value: str, last: int) -> float | None:
+        row = self._db.execute(
+            f"SELECT AVG(reward), COUNT(reward) FROM (SELECT reward FROM episodes WHERE {column} = ?"
+            " AND reward IS NOT NULL ORDER BY rowid_ DESC LIMIT ?)",
+            (value, last),
+        ).fetchone()
+        return None if row[1] == 0 else float(row[0])

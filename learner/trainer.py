@@ -1,12 +1,23 @@
-"""Dual-loop SAC on stable-baselines3, fed from stored episodes instead of an environment.
+"""Dual-loop SAC over the paper's multisensory policy, fed from stored episodes instead of an environment.
 
 Every episode has length one and yields two transitions with the same binary reward: the outer loop's
 (observation, selection output) and the inner loop's (observation with aux = (selection, 1), raw action).
+
+The networks are two SB3 ``SACPolicy`` objects (``shared.networks.MultisensoryPolicy``) whose actors share one
+encoder and whose critics share another, so one gradient step must update each shared weight once: a single
+fused SAC step does both loops. It follows SB3's ``SAC.train`` step for step (entropy coefficient, then
+critics, then actors against the updated critics, squashed-Gaussian log-probabilities with SB3's epsilon),
+with three differences that change no result:
+- each episode's sensors are encoded once for both loops (the loops' observations differ only in aux);
+- every transition is terminal, so the TD target is the reward itself and the next-state pass SB3 computes
+  and multiplies by zero is skipped (the target critics are copied from the critics when exported);
+- the replay buffer is preallocated torch tensors, sampled with one index tensor.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import time
@@ -15,115 +26,334 @@ from typing import Any
 
 import numpy as np
 import torch
-from stable_baselines3 import SAC
-from stable_baselines3.common.buffers import DictReplayBuffer
-from stable_baselines3.common.logger import configure
+import torch.nn.functional as F
+from stable_baselines3.common.preprocessing import get_action_dim
+from torch import nn
 
 from shared.config import SACConfig
 from shared.messages import Episode, Observation
-from shared.policy import LOOPS, PlaceholderEnv, action_spaces, actor_arrays, policy_kwargs
+from shared.networks import (
+    SPECS,
+    MultisensoryExtractor,
+    MultisensoryPolicy,
+    Variant,
+    actor_extractor,
+    critic_extractor,
+    parse_variant,
+    policy_kwargs,
+)
+from shared.policy import LOG_STD_MAX, LOG_STD_MIN, PlaceholderEnv, action_spaces, build_policies
+from shared.policy import actor_arrays as _actor_arrays
+from shared.spaces import OBS_SHAPES
 
 CHECKPOINT_POINTER = "latest"
+STATE_FILE = "dual.pt"
+SENSORS = ("vis", "ind", "thu", "pro")
+_TANH_EPS = 1e-6  # SB3 TanhBijector epsilon
+_HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
 
 
-def _batched(obs: Observation) -> dict[str, np.ndarray]:
-    return {k: v[None, ...] for k, v in obs.as_dict().items()}
+class ReplayStore:
+    """Fixed-capacity ring of episodes as preallocated tensors; both loops' transitions share a slot.
+
+    The outer and inner observations of an episode normally hold the same sensor arrays; when an episode's
+    differ, the inner ones are kept aside for that slot and sampling falls back to encoding both.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.sensors = {k: torch.empty((capacity, *OBS_SHAPES[k])) for k in SENSORS}
+        self.aux = {loop: torch.empty((capacity, 2)) for loop in ("outer", "inner")}
+        self.actions = {"outer": torch.empty((capacity, 1)), "inner": torch.empty((capacity, 4))}
+        self.rewards = torch.zeros(capacity)
+        self.split = torch.zeros(capacity, dtype=torch.bool)
+        self.inner_sensors: dict[int, dict[str, torch.Tensor]] = {}
+        self.episode_ids: list[str] = [""] * capacity
+        self.pos = 0
+        self.size = 0
+
+    def add(self, ep: Episode, reward: float) -> int:
+        pos = self.pos
+        o, i = ep.outer_obs, ep.inner_obs
+        for k in SENSORS:
+            self.sensors[k][pos] = torch.from_numpy(getattr(o, k))
+        same = all(np.array_equal(getattr(o, k), getattr(i, k)) for k in SENSORS)
+        self.split[pos] = not same
+        self.inner_sensors.pop(pos, None)
+        if not same:
+            self.inner_sensors[pos] = {k: torch.from_numpy(getattr(i, k).copy()) for k in SENSORS}
+        self.aux["outer"][pos] = torch.from_numpy(o.aux)
+        self.aux["inner"][pos] = torch.from_numpy(i.aux)
+        self.actions["outer"][pos] = torch.from_numpy(np.asarray(ep.outer_raw, dtype=np.float32).reshape(1))
+        self.actions["inner"][pos] = torch.from_numpy(np.asarray(ep.inner_raw, dtype=np.float32).reshape(4))
+        self.rewards[pos] = float(reward)
+        self.episode_ids[pos] = ep.episode_id
+        self.pos = (pos + 1) % self.capacity
+        self.size = min(self.size + 1, self.capacity)
+        return pos
+
+    def inner_batch(self, idx: torch.Tensor, outer: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """The inner loop's sensors for ``idx``: the outer ones except for slots stored split."""
+        rows = [j for j, p in enumerate(idx.tolist()) if p in self.inner_sensors]
+        out = {k: v.clone() for k, v in outer.items()}
+        for j in rows:
+            for k in SENSORS:
+                out[k][j] = self.inner_sensors[int(idx[j])][k]
+        return out
 
 
 class DualSAC:
-    """Two SAC models (outer, inner) trained on the same rewards."""
+    """The learner's networks, optimizers and replay buffer for one policy variant."""
 
-    def __init__(self, cfg: SACConfig, models: dict[str, SAC] | None = None) -> None:
+    def __init__(self, cfg: SACConfig, variant: str | Variant = Variant.OURS) -> None:
         self.cfg = cfg
-        self.models = models or {loop: self._new(loop) for loop in LOOPS}
-        for m in self.models.values():
-            m.set_logger(configure(None, []))
-        self.last_losses: dict[str, float] = {}
-
-    def _new(self, loop: str) -> SAC:
-        c = self.cfg
-        return SAC(
-            "MultiInputPolicy",
-            PlaceholderEnv(action_spaces()[loop]),
-            learning_rate=c.learning_rate,
-            buffer_size=c.buffer_size,
-            learning_starts=c.learning_starts,
-            batch_size=c.batch_size,
-            gamma=c.gamma,
-            gradient_steps=c.gradient_steps,
-            policy_kwargs=policy_kwargs(c),
-            seed=c.seed + (0 if loop == "outer" else 1),
-            device="cpu",
-            verbose=0,
+        self.variant = parse_variant(variant)
+        self.spec = SPECS[self.variant]
+        torch.manual_seed(cfg.seed)
+        self.policies: dict[str, MultisensoryPolicy] = build_policies(cfg, self.variant)
+        for p in self.policies.values():
+            p.set_training_mode(True)
+        self.loops = tuple(self.policies)
+        first = self.policies[self.loops[0]]
+        self.actor_ext: MultisensoryExtractor = actor_extractor(first)
+        self.critic_ext: MultisensoryExtractor = critic_extractor(first)
+        self.actor_params = _unique(p for pol in self.policies.values() for p in pol.actor.parameters())
+        self.critic_params = _unique(p for pol in self.policies.values() for p in pol.critic.parameters())
+        lr = cfg.learning_rate
+        self.actor_opt = torch.optim.Adam(self.actor_params, lr=lr, fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic_params, lr=lr, fused=True)
+        # SB3 "auto" entropy: log(alpha) starts at log(1) = 0, target -dim(A), per loop
+        self.log_alpha = nn.Parameter(torch.zeros(len(self.loops)))
+        self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=lr, fused=True)
+        self.target_entropy = torch.tensor(
+            [-float(get_action_dim(action_spaces()[loop])) for loop in self.loops]
         )
+        self.buffer = ReplayStore(cfg.buffer_size)
+        self.generator = torch.Generator().manual_seed(cfg.seed)
+        self._updates = 0
+        self.last_losses: dict[str, float] = {}
 
     @property
     def updates(self) -> int:
-        return int(self.models["inner"]._n_updates)
+        return self._updates
 
     @property
     def buffer_size(self) -> int:
-        return int(self.models["inner"].replay_buffer.size()) if self.models["inner"].replay_buffer else 0
+        return self.buffer.size
 
-    def add(self, ep: Episode, reward: float) -> None:
-        """Add both transitions of a rewarded episode to the replay buffers."""
-        transitions = {
-            "outer": (ep.outer_obs, ep.outer_raw),
-            "inner": (ep.inner_obs, ep.inner_raw),
-        }
-        for loop, (obs, action) in transitions.items():
-            buf = self.models[loop].replay_buffer
-            if not isinstance(buf, DictReplayBuffer):
-                raise TypeError("MultiInputPolicy must come with a DictReplayBuffer")
-            o = _batched(obs)
-            buf.add(
-                o,
-                o,
-                np.asarray(action, dtype=np.float32)[None, :],
-                np.array([reward]),
-                np.array([True]),
-                [{}],
-            )
+    def add(self, ep: Episode, reward: float) -> int:
+        """Add both transitions of a rewarded episode; returns their replay position (the same for both)."""
+        if not math.isfinite(reward):
+            raise ValueError(f"reward must be finite, got {reward!r}")
+        return self.buffer.add(ep, reward)
+
+    def set_reward(self, pos: int, reward: float, episode_id: str | None = None) -> None:
+        """Rewrite the reward stored at ``pos`` for both loops (a person's label).
+
+        With ``episode_id`` it refuses (KeyError) when the slot now holds another episode.
+        """
+        if not 0 <= pos < self.buffer.size:
+            raise IndexError(f"replay position {pos} is outside the buffer (size {self.buffer.size})")
+        if not math.isfinite(reward):
+            raise ValueError(f"reward must be finite, got {reward!r}")
+        if episode_id is not None and self.buffer.episode_ids[pos] != episode_id:
+            raise KeyError(f"replay position {pos} now holds another episode than {episode_id}")
+        self.buffer.rewards[pos] = float(reward)
+
+    # --- training ----------------------------------------------------------------------------------------
 
     def train(self, gradient_steps: int) -> dict[str, float]:
-        """Run gradient steps on both loops once enough transitions are buffered; returns the last losses."""
-        if self.buffer_size < max(self.cfg.learning_starts, 1) or gradient_steps <= 0:
+        """Run fused gradient steps on every loop once enough episodes are buffered; returns the last losses."""
+        if self.buffer.size < max(self.cfg.learning_starts, 1) or gradient_steps <= 0:
             return {}
-        losses: dict[str, float] = {}
-        for loop, model in self.models.items():
-            model.train(gradient_steps=gradient_steps, batch_size=self.cfg.batch_size)
-            values = model.logger.name_to_value
-            for src, dst in (
-                ("train/actor_loss", "actor"),
-                ("train/critic_loss", "critic"),
-                ("train/ent_coef", "entropy_coef"),
-            ):
-                if src in values:
-                    losses[f"{loop}/{dst}"] = float(values[src])
-            model.logger.dump(model._n_updates)
-        self.last_losses = losses
-        return losses
+        losses: dict[str, torch.Tensor] = {}
+        for _ in range(gradient_steps):
+            losses = self._step()
+        self.last_losses = {k: float(v) for k, v in losses.items()}
+        return self.last_losses
+
+    def _batch(self) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor] | None, torch.Tensor]:
+        buf = self.buffer
+        idx = torch.randint(0, buf.size, (self.cfg.batch_size,), generator=self.generator)
+        sensors = {k: v[idx] for k, v in buf.sensors.items()}
+        inner = buf.inner_batch(idx, sensors) if bool(buf.split[idx].any()) else None
+        return sensors, inner, idx
+
+    def _features(
+        self,
+        ext: MultisensoryExtractor,
+        sensors: dict[str, torch.Tensor],
+        inner: dict[str, torch.Tensor] | None,
+        aux: torch.Tensor,
+    ) -> torch.Tensor:
+        """Features of every loop, stacked loop-major: (L * B, 64)."""
+        n = len(self.loops)
+        tok = ext.sensor_tokens(sensors)
+        if inner is not None and n == 2:
+            tok = torch.cat((tok, ext.sensor_tokens(inner)))
+        elif n == 2:
+            tok = torch.cat((tok, tok))
+        elif inner is not None:  # single loop: only the inner observation is trained
+            tok = ext.sensor_tokens(inner)
+        return ext.fuse(tok, aux if self.spec.dual else None)
+
+    def _step(self) -> dict[str, torch.Tensor]:
+        buf, b = self.buffer, self.cfg.batch_size
+        sensors, inner, idx = self._batch()
+        aux = torch.cat([buf.aux[loop][idx] for loop in self.loops])
+        actions = {loop: buf.actions[loop][idx] for loop in self.loops}
+        reward = buf.rewards[idx][:, None]
+
+        # actions and log-probabilities of the current policies
+        fa = self._features(self.actor_ext, sensors, inner, aux)
+        pi: dict[str, torch.Tensor] = {}
+        logp: list[torch.Tensor] = []
+        for j, loop in enumerate(self.loops):
+            actor = self.policies[loop].actor
+            latent = actor.latent_pi(fa[j * b : (j + 1) * b])
+            mean = actor.mu(latent)
+            log_std = actor.log_std(latent).clamp(LOG_STD_MIN, LOG_STD_MAX)
+            eps = torch.randn(mean.shape, generator=self.generator)
+            a = torch.tanh(mean + log_std.exp() * eps)
+            lp = (-0.5 * eps.square() - log_std - _HALF_LOG_2PI).sum(1)
+            lp = lp - torch.log(1.0 - a.square() + _TANH_EPS).sum(1)
+            pi[loop] = a
+            logp.append(lp)
+        logp_t = torch.stack(logp)  # (L, B)
+
+        # entropy coefficients (SB3 uses the pre-step value in the actor loss)
+        alpha = self.log_alpha.detach().exp()
+        alpha_loss = -(self.log_alpha[:, None] * (logp_t + self.target_entropy[:, None]).detach()).mean(1).sum()
+        self.alpha_opt.zero_grad(set_to_none=True)
+        alpha_loss.backward()
+        self.alpha_opt.step()
+
+        # critics: every transition is terminal, so the target is the reward
+        fc = self._features(self.critic_ext, sensors, inner, aux)
+        critic_loss_l: list[torch.Tensor] = []
+        for j, loop in enumerate(self.loops):
+            critic = self.policies[loop].critic
+            x = torch.cat((fc[j * b : (j + 1) * b], actions[loop]), dim=1)
+            loss = 0.5 * sum((F.mse_loss(q(x), reward) for q in critic.q_networks), torch.zeros(()))
+            critic_loss_l.append(loss)
+        critic_loss = torch.stack(critic_loss_l).sum()
+        self.critic_opt.zero_grad(set_to_none=True)
+        critic_loss.backward()
+        self.critic_opt.step()
+
+        # actors against the updated critics
+        with torch.no_grad():
+            fc2 = self._features(self.critic_ext, sensors, inner, aux)
+        actor_loss_l: list[torch.Tensor] = []
+        for j, loop in enumerate(self.loops):
+            critic = self.policies[loop].critic
+            x = torch.cat((fc2[j * b : (j + 1) * b], pi[loop]), dim=1)
+            q_pi = torch.minimum(critic.q_networks[0](x), critic.q_networks[1](x))
+            actor_loss_l.append((alpha[j] * logp[j] - q_pi[:, 0]).mean())
+        actor_loss = torch.stack(actor_loss_l).sum()
+        grads = torch.autograd.grad(actor_loss, self.actor_params, allow_unused=True)
+        for p, g in zip(self.actor_params, grads, strict=True):
+            p.grad = g
+        self.actor_opt.step()
+        self._updates += 1
+
+        out: dict[str, torch.Tensor] = {}
+        for j, loop in enumerate(self.loops):
+            out[f"{loop}/actor"] = actor_loss_l[j].detach()
+            out[f"{loop}/critic"] = critic_loss_l[j].detach()
+            out[f"{loop}/entropy_coef"] = alpha[j]
+        return out
+
+    # --- acting --------------------------------------------------------------------------------------------
 
     def actor_arrays(self) -> dict[str, np.ndarray]:
-        return actor_arrays({loop: m.policy for loop, m in self.models.items()})
+        return _actor_arrays(self.policies)
 
     def act(self, loop: str, obs: Observation) -> np.ndarray:
         """Deterministic action of the learner's own copy (used to check restarts)."""
-        action, _ = self.models[loop].predict(obs.as_dict(), deterministic=True)
-        return np.asarray(action, dtype=np.float32)
+        actor = self.policies[loop].actor
+        with torch.inference_mode():
+            batch = {k: torch.from_numpy(v)[None] for k, v in obs.as_dict().items()}
+            mean, _, _ = actor.get_action_dist_params(batch)
+        return torch.tanh(mean).numpy().reshape(-1).astype(np.float32)
 
     # --- checkpoints -------------------------------------------------------------------------------------
 
+    def state(self) -> dict[str, Any]:
+        """Everything that resumes training exactly: weights, optimizers, entropy, sampler, counters."""
+        return {
+            "variant": self.variant.value,
+            "updates": self._updates,
+            "policies": {loop: p.state_dict() for loop, p in self.policies.items()},
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "alpha_opt": self.alpha_opt.state_dict(),
+            "log_alpha": self.log_alpha.detach().clone(),
+            "generator": self.generator.get_state(),
+        }
+
+    def load_state(self, state: dict[str, Any]) -> None:
+        if state.get("variant") != self.variant.value:
+            raise ValueError(f"state is for variant {state.get('variant')!r}, not {self.variant.value!r}")
+        for loop, p in self.policies.items():
+            p.load_state_dict(state["policies"][loop])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.alpha_opt.load_state_dict(state["alpha_opt"])
+        with torch.no_grad():
+            self.log_alpha.copy_(state["log_alpha"])
+        self.generator.set_state(state["generator"])
+        self._updates = int(state["updates"])
+
+    def export_sb3(self, directory: Path) -> dict[str, Path]:
+        """Write each loop as a standard SB3 SAC zip (``SAC.load`` opens it); returns the paths."""
+        from stable_baselines3 import SAC
+
+        directory.mkdir(parents=True, exist_ok=True)
+        c = self.cfg
+        out: dict[str, Path] = {}
+        for j, (loop, policy) in enumerate(self.policies.items()):
+            model = SAC(
+                MultisensoryPolicy,
+                PlaceholderEnv(action_spaces()[loop]),
+                learning_rate=c.learning_rate,
+                buffer_size=1,
+                learning_starts=c.learning_starts,
+                batch_size=c.batch_size,
+                gamma=c.gamma,
+                gradient_steps=c.gradient_steps,
+                policy_kwargs=policy_kwargs(self.variant, c.net_arch),
+                device="cpu",
+                verbose=0,
+            )
+            sd = policy.state_dict()
+            for k in list(sd):
+                if k.startswith("critic_target."):
+                    sd[k] = sd["critic." + k.removeprefix("critic_target.")]
+            model.policy.load_state_dict(sd)
+            with torch.no_grad():
+                model.log_ent_coef.fill_(float(self.log_alpha[j]))
+            model.buffer_size = c.buffer_size
+            model._n_updates = self._updates
+            path = directory / f"{loop}.zip"
+            model.save(path)
+            out[loop] = path
+        return out
+
     def save(self, root: Path, extra: dict[str, Any]) -> Path:
-        """Write a checkpoint directory atomically and point ``latest`` at it; keeps the previous one."""
+        """Write a checkpoint directory atomically and point ``latest`` at it; keeps the previous one.
+
+        It holds ``dual.pt`` (exact resume state), ``<loop>.zip`` (SB3 models for deployment) and meta.json.
+        """
         root.mkdir(parents=True, exist_ok=True)
         name = f"ckpt-{self.updates:09d}-{time.time_ns()}"
         tmp = root / (name + ".tmp")
         shutil.rmtree(tmp, ignore_errors=True)
         tmp.mkdir()
-        for loop, model in self.models.items():
-            model.save(tmp / f"{loop}.zip")
-        (tmp / "meta.json").write_text(json.dumps({"updates": self.updates, **extra}))
+        torch.save(self.state(), tmp / STATE_FILE)
+        self.export_sb3(tmp)
+        meta = {"updates": self.updates, "variant": self.variant.value, **extra}
+        (tmp / "meta.json").write_text(json.dumps(meta))
         for f in tmp.iterdir():
             _fsync_file(f)
         _fsync_dir(tmp)
@@ -137,22 +367,54 @@ class DualSAC:
         return final
 
     @classmethod
-    def load(cls, cfg: SACConfig, root: Path) -> tuple[DualSAC, dict[str, Any]] | None:
-        """Load the checkpoint ``latest`` names, or None when there is none."""
-        pointer = root / CHECKPOINT_POINTER
-        if not pointer.exists():
+    def load(
+        cls, cfg: SACConfig, root: Path, variant: str | Variant | None = None
+    ) -> tuple[DualSAC, dict[str, Any]] | None:
+        """Load the checkpoint ``latest`` names, or None when there is none.
+
+        ``root`` may also be a checkpoint directory itself. ValueError when the checkpoint is of another
+        variant than ``variant`` (if given) or of an older format.
+        """
+        d = resolve_checkpoint(root)
+        if d is None:
             return None
-        d = root / pointer.read_text().strip()
-        models = {}
-        for loop in LOOPS:
-            models[loop] = SAC.load(
-                d / f"{loop}.zip",
-                env=PlaceholderEnv(action_spaces()[loop]),
-                device="cpu",
-                custom_objects={"learning_rate": cfg.learning_rate, "batch_size": cfg.batch_size},
+        state_path = d / STATE_FILE
+        if not state_path.exists():
+            raise ValueError(
+                f"checkpoint {d} has no {STATE_FILE}: it predates the multisensory policy; "
+                "move it away to start fresh"
             )
+        state = torch.load(state_path, map_location="cpu", weights_only=True)
+        stored = parse_variant(state["variant"])
+        if variant is not None and parse_variant(variant) is not stored:
+            raise ValueError(
+                f"checkpoint {d} holds policy variant {stored.value!r} but {parse_variant(variant).value!r} "
+                "is configured: set variant to match or use another data_dir"
+            )
+        sac = cls(cfg, stored)
+        sac.load_state(state)
         meta = json.loads((d / "meta.json").read_text())
-        return cls(cfg, models), meta
+        return sac, meta
+
+
+def resolve_checkpoint(root: Path) -> Path | None:
+    """A checkpoint directory: ``root`` itself if it holds one, else the one ``root/latest`` names."""
+    if (root / "meta.json").exists():
+        return root
+    pointer = root / CHECKPOINT_POINTER
+    if not pointer.exists():
+        return None
+    return root / pointer.read_text().strip()
+
+
+def _unique(params: Any) -> list[nn.Parameter]:
+    seen: set[int] = set()
+    out: list[nn.Parameter] = []
+    for p in params:
+        if id(p) not in seen:
+            seen.add(id(p))
+            out.append(p)
+    return out
 
 
 def _previous(root: Path, current: str) -> str:

@@ -56,6 +56,9 @@ def up(
     material: Annotated[str, typer.Option(help="Material of the simulated stacks.")] = "printer_paper",
     timeout_s: Annotated[float, typer.Option(help="Give up after this many seconds.")] = 900.0,
     progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
+    min_episode_s: Annotated[
+        float, typer.Option(min=0.0, help="Pace each simulated episode to at least this many seconds.")
+    ] = 0.05,
 ) -> None:
     """Start the learner, N simulated cells and the reward service as separate processes; print a summary."""
     import signal
@@ -76,6 +79,7 @@ def up(
         timeout_s=timeout_s,
         material=material,
         progress=progress and sys.stderr.isatty(),
+        min_episode_s=min_episode_s,
     )
     result = run_up(opts, console, stop)
     print_summary(result, console)

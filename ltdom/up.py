@@ -48,6 +48,7 @@ class UpOptions:
     timeout_s: float = 900.0
     material: str = "printer_paper"
     publish_every_updates: int = 15
+    min_episode_s: float = 0.05
     progress: bool = True
     extra_actor: dict[str, Any] = field(default_factory=dict)
     extra_learner: dict[str, Any] = field(default_factory=dict)
@@ -99,6 +100,7 @@ class Fleet:
                 },
                 "spool_path": str(data / "cells" / cid / "spool.sqlite"),
                 "seed": 1000 + i,
+                "min_episode_s": self.opts.min_episode_s,
                 "hardware": {"sim": {"seed": 1 + i, "material": self.opts.material}},
                 "recording": str(self.dir / f"cell-{cid}.rrd"),
                 "recording_id": self.recording_id,

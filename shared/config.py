@@ -77,6 +77,8 @@ class ZenohConfig(StrictModel):
     """Endpoints to connect to: other peers, or the router in client mode."""
     multicast_scouting: bool = False
     """Discover peers by UDP multicast; off by default so that only named endpoints are used."""
+    gossip_scouting: bool = False
+    """Learn other peers' endpoints from connected peers and link to them; off so links are only the named ones."""
     user: str | None = None
     """User name for Zenoh user/password authentication, if the router requires it."""
     password: str | None = None

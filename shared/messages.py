@@ -96,6 +96,13 @@ def _optional(value: Any, fn: Any, fieldname: str, **kw: Any) -> Any:
     return None if value is None else fn(value, fieldname, **kw)
 
 
+def _counts(value: Any, fieldname: str) -> dict[str, int]:
+    """A small map of reason -> count, as heartbeats carry for rejected messages."""
+    if not isinstance(value, Mapping) or len(value) > 64:
+        raise WireError("bad_field", f"{fieldname}: expected a map of at most 64 reasons")
+    return {text(k, f"{fieldname} key", max_len=64): integer(v, f"{fieldname}.{k}", lo=0) for k, v in value.items()}
+
+
 def _timestamp(value: Any, fieldname: str) -> float:
     return finite_float(value, fieldname, lo=0.0, hi=1e11)
 
@@ -409,6 +416,7 @@ class CellStatus(Message):
     success_rate: float | None
     last_error: str | None
     sent_at: float
+    rejected: dict[str, int] = field(default_factory=dict)  # messages this cell refused, by reason
 
     def body(self) -> dict[str, Any]:
         return {
@@ -421,6 +429,7 @@ class CellStatus(Message):
             "success_rate": self.success_rate,
             "last_error": self.last_error,
             "sent_at": self.sent_at,
+            "rejected": dict(self.rejected),
         }
 
     @classmethod
@@ -439,6 +448,7 @@ class CellStatus(Message):
                 require(obj, "last_error"), text, "last_error", max_len=2000, allow_empty=True
             ),
             sent_at=_timestamp(require(obj, "sent_at"), "sent_at"),
+            rejected=_counts(obj.get("rejected", {}), "rejected"),
         )
 
 
@@ -473,8 +483,6 @@ class LearnerStatus(Message):
     @classmethod
     def from_body(cls, obj: Mapping[str, Any]) -> LearnerStatus:
         rejected = require(obj, "rejected")
-        if not isinstance(rejected, Mapping) or len(rejected) > 64:
-            raise WireError("bad_field", "rejected: expected a map of at most 64 reasons")
         paused = require(obj, "paused")
         if not isinstance(paused, bool):
             raise WireError("bad_field", "paused: expected a boolean")
@@ -484,10 +492,7 @@ class LearnerStatus(Message):
             buffer_size=integer(require(obj, "buffer_size"), "buffer_size", lo=0),
             episodes_stored=integer(require(obj, "episodes_stored"), "episodes_stored", lo=0),
             duplicates_dropped=integer(require(obj, "duplicates_dropped"), "duplicates_dropped", lo=0),
-            rejected={
-                text(k, "rejected key", max_len=64): integer(v, f"rejected.{k}", lo=0)
-                for k, v in rejected.items()
-            },
+            rejected=_counts(rejected, "rejected"),
             ingest_per_s=finite_float(require(obj, "ingest_per_s"), "ingest_per_s", lo=0.0),
             paused=paused,
             sent_at=_timestamp(require(obj, "sent_at"), "sent_at"),

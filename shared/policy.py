@@ -1,7 +1,8 @@
 """The policy networks both sides build: the learner trains them, the actor loads their weights to act.
 
-For now each loop is a stable-baselines3 MultiInputPolicy; the paper's multisensory encoder replaces its features
-extractor in a later change without touching the wire format (weights travel as safetensors by name).
+Each loop is a ``shared.networks.MultisensoryPolicy`` (an SB3 SAC policy); the inner loop's actor reuses the
+outer loop's encoders. Weights travel as safetensors keyed ``shared/<name>`` (the shared encoder, once) and
+``<loop>/<name>`` (each loop's head), tagged with the variant so that an actor never loads a mismatch.
 """
 
 from __future__ import annotations
@@ -12,14 +13,29 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 import torch
-from stable_baselines3.sac.policies import MultiInputPolicy, SACPolicy
+from stable_baselines3.sac.policies import SACPolicy
 
 from shared.config import SACConfig
 from shared.messages import Observation, PolicyParams
+from shared.networks import (
+    SPECS,
+    MultisensoryPolicy,
+    Variant,
+    parse_variant,
+    policy_kwargs,
+    share_encoders,
+    wire_variant,
+)
 from shared.spaces import inner_action_space, observation_space, outer_action_space
 
 LOOPS = ("outer", "inner")
-VARIANT = "sb3-multiinput"
+VARIANT = wire_variant(Variant.OURS)
+"""The wire tag of the default variant (``wire_variant`` gives any variant's)."""
+SHARED = "shared"
+"""Key prefix of the encoder tensors both loops' actors read."""
+SINGLE_LOOP_OUTER = -1.0
+"""SL has no outer loop: its episodes record this raw output, which selects the coarse (whole) range."""
+LOG_STD_MIN, LOG_STD_MAX = -20.0, 2.0  # SB3's clamp
 
 
 class PlaceholderEnv(gym.Env[Any, np.ndarray]):
@@ -43,46 +59,77 @@ def action_spaces() -> dict[str, gym.spaces.Box]:
     return {"outer": outer_action_space(), "inner": inner_action_space()}
 
 
-def policy_kwargs(cfg: SACConfig) -> dict[str, Any]:
-    return {"net_arch": list(cfg.net_arch)}
+def loops_of(variant: str | Variant) -> tuple[str, ...]:
+    """The loops a variant trains: both, or only the inner one for SL."""
+    return SPECS[parse_variant(variant)].loops
 
 
-def build_policy(loop: str, cfg: SACConfig) -> MultiInputPolicy:
-    """An inference-only policy for one loop, shaped exactly like the learner's."""
-    policy = MultiInputPolicy(
-        observation_space(), action_spaces()[loop], lambda _: cfg.learning_rate, **policy_kwargs(cfg)
-    )
-    policy.set_training_mode(False)
-    return policy
+def build_policies(cfg: SACConfig, variant: str | Variant = Variant.OURS) -> dict[str, MultisensoryPolicy]:
+    """One SB3 policy per loop of the variant, the inner reusing the outer's encoders."""
+    kwargs = policy_kwargs(variant, cfg.net_arch)
+    policies = {
+        loop: MultisensoryPolicy(
+            observation_space(), action_spaces()[loop], lambda _: cfg.learning_rate, **kwargs
+        )
+        for loop in loops_of(variant)
+    }
+    share_encoders(dict(policies))
+    return policies
 
 
 def actor_arrays(policies: Mapping[str, SACPolicy]) -> dict[str, np.ndarray]:
-    """The actor networks' weights keyed ``<loop>/<param>``: all an actor needs to act."""
+    """The actor networks' weights: the shared encoder once as ``shared/...``, each head as ``<loop>/...``."""
     out: dict[str, np.ndarray] = {}
-    for loop in LOOPS:
-        for name, t in policies[loop].actor.state_dict().items():
-            out[f"{loop}/{name}"] = t.detach().cpu().numpy().copy()
+    for loop, policy in policies.items():
+        for name, t in policy.actor.state_dict().items():
+            enc = name.startswith("features_extractor.")
+            key = f"{SHARED}/{name.removeprefix('features_extractor.')}" if enc else f"{loop}/{name}"
+            out[key] = t.detach().cpu().numpy().copy()
     return out
 
 
-class DualPolicy:
-    """The actor's copy of both loops; ``load`` swaps in a new PolicyParams atomically or not at all."""
+def squashed_gaussian(
+    mean: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor | None
+) -> torch.Tensor:
+    """tanh(mean + std * noise), SB3's SquashedDiagGaussian sample (deterministic: noise None -> tanh(mean))."""
+    if noise is None:
+        return torch.tanh(mean)
+    return torch.tanh(mean + log_std.clamp(LOG_STD_MIN, LOG_STD_MAX).exp() * noise)
 
-    def __init__(self, cfg: SACConfig, seed: int = 0) -> None:
+
+class DualPolicy:
+    """The actor's copy of its variant's loops; ``load`` swaps in a new PolicyParams atomically or not at all."""
+
+    def __init__(self, cfg: SACConfig, seed: int = 0, variant: str | Variant = Variant.OURS) -> None:
         torch.manual_seed(seed)
-        self.policies = {loop: build_policy(loop, cfg) for loop in LOOPS}
+        self.variant = parse_variant(variant)
+        self.wire_variant = wire_variant(self.variant)
+        self.policies = build_policies(cfg, self.variant)
+        for p in self.policies.values():
+            p.set_training_mode(False)
+        self.generator = torch.Generator().manual_seed(seed)
         self.version: int | None = None
 
     def load(self, params: PolicyParams) -> None:
-        """Load weights; raises ValueError (and keeps the old weights) if names or shapes do not match."""
+        """Load weights; raises ValueError (and keeps the old weights) on a variant, name or shape mismatch."""
+        if params.variant != self.wire_variant:
+            raise ValueError(
+                f"parameters v{params.version} are for policy variant {params.variant!r} but this actor runs "
+                f"{self.wire_variant!r}: set the same variant on the learner and the actors"
+            )
         arrays = params.arrays()
-        staged: dict[str, dict[str, torch.Tensor]] = {loop: {} for loop in LOOPS}
+        staged: dict[str, dict[str, torch.Tensor]] = {loop: {} for loop in self.policies}
+        shared: dict[str, torch.Tensor] = {}
         for key, arr in arrays.items():
-            loop, _, name = key.partition("/")
-            if loop not in staged:
+            prefix, _, name = key.partition("/")
+            if prefix == SHARED:
+                shared[f"features_extractor.{name}"] = torch.from_numpy(np.array(arr))
+            elif prefix in staged:
+                staged[prefix][name] = torch.from_numpy(np.array(arr))
+            else:
                 raise ValueError(f"unknown tensor {key!r} in parameters v{params.version}")
-            staged[loop][name] = torch.from_numpy(np.array(arr))
-        for loop in LOOPS:
+        for loop in self.policies:
+            staged[loop].update(shared)
             current = self.policies[loop].actor.state_dict()
             if set(current) != set(staged[loop]):
                 missing = sorted(set(current) ^ set(staged[loop]))[:5]
@@ -90,14 +137,23 @@ class DualPolicy:
             for name, t in staged[loop].items():
                 if tuple(t.shape) != tuple(current[name].shape):
                     raise ValueError(
-                        f"parameters v{params.version}: {loop}/{name} has shape {tuple(t.shape)}"
+                        f"parameters v{params.version}: {loop}/{name} has shape {tuple(t.shape)}, "
+                        f"expected {tuple(current[name].shape)}"
                     )
-        for loop in LOOPS:
+        for loop in self.policies:
             self.policies[loop].actor.load_state_dict(staged[loop])
         self.version = params.version
 
     def act(self, loop: str, obs: Observation, deterministic: bool) -> np.ndarray:
-        """Raw action in [-1, 1] for one loop."""
-        with torch.no_grad():
-            action, _ = self.policies[loop].predict(obs.as_dict(), deterministic=deterministic)
-        return np.asarray(action, dtype=np.float32).reshape(-1)
+        """Raw action in [-1, 1] for one loop (SL's outer loop always answers the coarse, whole range)."""
+        if loop not in LOOPS:
+            raise ValueError(f"unknown loop {loop!r}")
+        if loop not in self.policies:
+            return np.array([SINGLE_LOOP_OUTER], dtype=np.float32)
+        actor = self.policies[loop].actor
+        with torch.inference_mode():
+            batch = {k: torch.from_numpy(v)[None] for k, v in obs.as_dict().items()}
+            mean, log_std, _ = actor.get_action_dist_params(batch)
+            noise = None if deterministic else torch.randn(mean.shape, generator=self.generator)
+            action = squashed_gaussian(mean, log_std, noise)
+        return action.numpy().astype(np.float32).reshape(-1)

@@ -16,6 +16,7 @@ def build_zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
     c = zenoh.Config()
     c.insert_json5("mode", json.dumps(cfg.mode))
     c.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
+    c.insert_json5("scouting/gossip/enabled", json.dumps(cfg.gossip_scouting))
     c.insert_json5("connect/endpoints", json.dumps(cfg.connect))
     if cfg.mode == "peer":
         c.insert_json5("listen/endpoints", json.dumps(cfg.listen))

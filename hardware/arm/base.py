@@ -18,9 +18,10 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from typing import Annotated, Literal, Protocol, runtime_checkable
 
 import numpy as np
+from pydantic import Field, model_validator
 
 from shared.config import StrictModel
 
@@ -132,3 +133,58 @@ class Arm(Protocol):
     def home(self) -> Pose: ...
 
     def close(self) -> None: ...
+
+
+class UR5Config(ArmConfig):
+    """A UR5 through ur_rtde (the [hw] extra): TCP at the index fingertip, moveL with speed limits.
+
+    Inherits the workspace box, tilt limits, home pose and speed of ArmConfig; poses are converted between
+    the world frame W and the robot base with world_in_base. The driver lives in hardware.arm.ur5.
+    """
+
+    kind: Literal["ur5"] = "ur5"  # type: ignore[assignment]
+    """Which driver: ur5 (ur_rtde RTDE control/receive/IO interfaces plus the dashboard server)."""
+    host: str
+    """Robot controller address, e.g. 192.168.1.10 (RTDE on 30004, dashboard on 29999)."""
+    rtde_frequency_hz: float | None = Field(None, gt=0, le=500)
+    """RTDE update rate; none lets ur_rtde pick (500 Hz on e-Series, 125 Hz on CB3)."""
+    tcp_offset: tuple[float, float, float, float, float, float]
+    """Index fingertip in the flange frame (x, y, z m, rx, ry, rz rotation vector rad); its axes are H."""
+    world_in_base: tuple[float, float, float, float, float, float]
+    """Pose of the world frame W (support plane, z up) in the robot base frame, UR pose vector."""
+    acceleration_m_s2: float = Field(0.5, gt=0, le=3.0)
+    """Cartesian acceleration of every moveL."""
+    max_speed_m_s: float = Field(0.25, gt=0, le=1.0)
+    """Upper bound on speed_m_s, checked at start-up (the soft hand must never be driven fast)."""
+    stop_deceleration_m_s2: float = Field(2.0, gt=0, le=10.0)
+    """Deceleration of stopL when a move is aborted."""
+    arrive_tol_mm: float = Field(1.0, gt=0)
+    """A measured TCP within this distance of the target reports the commanded pose from pose()."""
+    arrive_tol_deg: float = Field(0.5, gt=0)
+    """Angular counterpart of arrive_tol_mm."""
+    move_timeout_s: float = Field(30.0, gt=0)
+    """A move still running after this long is stopped and raises."""
+    poll_s: float = Field(0.004, gt=0, le=0.1)
+    """Polling period of a running move (watchdog checks happen at this rate)."""
+    auto_recover: bool = True
+    """Before the next motion, unlock a protective stop (after the UR minimum wait) and re-upload the script."""
+    max_auto_recoveries: int = Field(3, ge=0)
+    """Consecutive automatic recoveries allowed before an operator must look at the cell."""
+    protective_stop_wait_s: float = Field(5.0, ge=0)
+    """UR refuses to unlock a protective stop sooner than 5 s after it happened."""
+    reconnect_attempts: int = Field(3, ge=1)
+    """Tries to re-open a dropped RTDE connection before giving up."""
+    reconnect_wait_s: float = Field(1.0, ge=0)
+    """Pause between reconnection tries."""
+
+    @model_validator(mode="after")
+    def _limits(self) -> UR5Config:
+        if not 0.0 < self.speed_m_s <= self.max_speed_m_s:
+            raise ValueError(f"speed_m_s {self.speed_m_s} must lie in (0, max_speed_m_s={self.max_speed_m_s}]")
+        if not (np.array(self.workspace_min) < np.array(self.workspace_max)).all():
+            raise ValueError("workspace_min must be below workspace_max on every axis")
+        return self
+
+
+AnyArmConfig = Annotated[ArmConfig | UR5Config, Field(discriminator="kind")]
+"""Arm config as it appears in a cell config: the discriminator kind picks the model."""

@@ -341,7 +341,11 @@ def test_every_message_refuses_to_decode_as_another_type(name: str) -> None:
 
 
 #: Fields added in a minor version: absent means None, so older senders stay readable.
-OPTIONAL_FIELDS = {"episode": {"slip", "identity", "reward_confidence"}, "reward_reply": {"confidence"}}
+OPTIONAL_FIELDS = {
+    "episode": {"slip", "identity", "reward_confidence"},
+    "reward_reply": {"confidence"},
+    "cell_status": {"rejected"},
+}
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,353 @@
+"""Fault injection on the real multi-process system: kill -9 the learner and the actors, cut the learner's
+connectivity, and check afterwards, from the stores on disk, that nothing was lost or stored twice."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import os
+import random
+import signal
+import sqlite3
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ltdom.up import Fleet, UpOptions, free_port, summarize
+from shared import keys
+from shared.codec import WireError
+from shared.config import ZenohConfig
+from shared.messages import CellState, CellStatus, Control, ControlCommand, LearnerStatus, PolicyParams, decode, encode
+from shared.zenoh_session import open_session
+
+
+@dataclass
+class FaultRow:
+    """One line of the faults table."""
+
+    fault: str
+    injected: int
+    produced: int = 0
+    stored: int = 0
+    lost: int = 0
+    duplicated: int = 0
+    crashed: int = 0
+    versions_monotonic: bool = True
+    notes: list[str] = field(default_factory=list)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "fault": self.fault,
+            "injected": self.injected,
+            "produced": self.produced,
+            "stored": self.stored,
+            "lost": self.lost,
+            "duplicated": self.duplicated,
+            "crashed": self.crashed,
+            "versions_monotonic": self.versions_monotonic,
+            "notes": self.notes,
+        }
+
+
+class TcpProxy:
+    """A loopback TCP relay that can be cut: while cut it drops every connection and refuses new ones."""
+
+    def __init__(self, target_port: int) -> None:
+        self.target_port = target_port
+        self.port = free_port()
+        self._cut = threading.Event()
+        self._loop = asyncio.new_event_loop()
+        self._writers: set[asyncio.StreamWriter] = set()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._ready = threading.Event()
+
+    def __enter__(self) -> TcpProxy:
+        self._thread.start()
+        self._ready.wait(5)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._loop.call_soon_threadsafe(self._loop.stop)
+        self._thread.join(timeout=5)
+
+    def cut(self) -> None:
+        self._cut.set()
+        self._loop.call_soon_threadsafe(self._close_all)
+
+    def restore(self) -> None:
+        self._cut.clear()
+
+    def _close_all(self) -> None:
+        for w in list(self._writers):
+            w.close()
+        self._writers.clear()
+
+    def _run(self) -> None:
+        asyncio.set_event_loop(self._loop)
+        server = self._loop.run_until_complete(asyncio.start_server(self._handle, "127.0.0.1", self.port))
+        self._ready.set()
+        try:
+            self._loop.run_forever()
+        finally:
+            server.close()
+
+    async def _handle(self, reader: asyncio.StreamReader, writer: asyncio.StreamWriter) -> None:
+        if self._cut.is_set():
+            writer.close()
+            return
+        try:
+            up_reader, up_writer = await asyncio.open_connection("127.0.0.1", self.target_port)
+        except OSError:
+            writer.close()
+            return
+        self._writers |= {writer, up_writer}
+
+        async def pipe(src: asyncio.StreamReader, dst: asyncio.StreamWriter) -> None:
+            try:
+                while not self._cut.is_set():
+                    data = await src.read(65536)
+                    if not data:
+                        break
+                    dst.write(data)
+                    await dst.drain()
+            except (ConnectionError, OSError):
+                pass
+            finally:
+                dst.close()
+
+        await asyncio.gather(pipe(reader, up_writer), pipe(up_reader, writer))
+        self._writers.discard(writer)
+        self._writers.discard(up_writer)
+
+
+class Harness:
+    """A fleet that runs until told to stop, watched over Zenoh, with helpers to kill and restart services."""
+
+    def __init__(self, run_dir: Path, cells: int, via_proxy: bool = False, min_episode_s: float = 0.05) -> None:
+        self.opts = UpOptions(cells=cells, episodes=10**9, run_dir=run_dir, progress=False, min_episode_s=min_episode_s)
+        self.fleet = Fleet(self.opts)
+        self.proxy: TcpProxy | None = TcpProxy(self.fleet.ports["learner"]) if via_proxy else None
+        self.params_seen: list[tuple[float, int]] = []
+        self.first_params_after: dict[int, PolicyParams] = {}
+        self.unexpected_exits: list[str] = []
+        self.lock = threading.Lock()
+
+    def _configs(self) -> dict[str, dict[str, Any]]:
+        cfgs = self.fleet.configs()
+        if self.proxy is not None:
+            for name, c in cfgs.items():
+                if name.startswith("cell-"):
+                    c["zenoh"]["connect"] = [
+                        f"tcp/127.0.0.1:{self.proxy.port}" if e == self.fleet.ep("learner") else e
+                        for e in c["zenoh"]["connect"]
+                    ]
+        for name, c in cfgs.items():
+            if name == "learner":
+                c["checkpoint_every_episodes"] = 20
+            if name.startswith("cell-"):
+                c["recording"] = None
+        cfgs["learner"]["recording"] = None
+        return cfgs
+
+    def on_params(self, sample: Any) -> None:
+        try:
+            p = decode(PolicyParams, sample.payload.to_bytes())
+        except WireError:
+            return
+        with self.lock:
+            self.params_seen.append((time.time(), p.version))
+
+    def start(self, session: Any) -> None:
+        for name, cfg in self._configs().items():
+            (self.fleet.dir / f"{name}.json").write_text(json.dumps(cfg, indent=2))
+            self.fleet.spawn_one(name)
+        self.fleet.session = session
+
+    def wait_until(self, cond: Callable[[], bool], timeout: float, what: str) -> None:
+        deadline = time.time() + timeout
+        while time.time() < deadline:
+            if cond():
+                return
+            dead = self.fleet.dead()
+            if dead:
+                tail = (self.fleet.dir / f"{dead[0]}.log").read_text(errors="replace").strip().splitlines()[-1:]
+                raise RuntimeError(f"{dead[0]} exited while waiting for {what}: {' '.join(tail)}")
+            time.sleep(0.1)
+        raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+    def produced(self) -> int:
+        with self.fleet.lock:
+            return sum(c.episodes_done for c in self.fleet.cells.values())
+
+    def kill(self, name: str) -> None:
+        p = self.fleet.procs[name]
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+
+    def restart(self, name: str) -> None:
+        self.fleet.spawn_one(name)
+
+    def check_alive(self, except_: set[str] = frozenset()) -> None:  # type: ignore[assignment]
+        for name in self.fleet.dead():
+            if name not in except_ and name not in self.unexpected_exits:
+                self.unexpected_exits.append(name)
+
+    def settle(self, timeout: float = 120.0) -> None:
+        """Pause the cells and wait until every spool has drained into the learner."""
+        self.fleet.pause_all()
+
+        def settled() -> bool:
+            with self.fleet.lock:
+                cells = dict(self.fleet.cells)
+                ls = self.fleet.learner
+            if ls is None or len(cells) < len(self.fleet.ids):
+                return False
+            now = time.time()
+            ok = all(
+                c.state in (CellState.PAUSED, CellState.STOPPED) and c.spool_pending == 0 and now - c.sent_at < 2
+                for c in cells.values()
+            )
+            return ok and ls.episodes_stored >= sum(c.episodes_done for c in cells.values())
+
+        self.wait_until(settled, timeout, "cells to pause and spools to drain")
+
+    def stop(self) -> None:
+        self.fleet.terminate([n for n in self.fleet.procs if n.startswith("cell-")])
+        self.fleet.terminate(["reward", "learner"])
+
+
+def verify(run_dir: Path, ids: list[str], row: FaultRow) -> FaultRow:
+    """Fill a row from the stores: produced from the spools' ledgers, stored/duplicated from the learner."""
+    s = summarize(run_dir, ids)
+    row.produced = sum(s["episodes_produced"].values())
+    row.stored = s["episodes_stored"]
+    row.lost = s["lost"]
+    db = sqlite3.connect(f"file:{run_dir / 'data' / 'learner' / 'episodes.sqlite'}?mode=ro", uri=True)
+    dup = db.execute(
+        "SELECT COALESCE(SUM(n - 1), 0) FROM (SELECT COUNT(*) AS n FROM episodes GROUP BY cell_id, seq)"
+    ).fetchone()[0]
+    row.duplicated = int(dup)
+    for cid in ids:
+        versions = [
+            r[0] for r in db.execute("SELECT policy_version FROM episodes WHERE cell_id = ? ORDER BY seq", (cid,))
+        ]
+        if versions != sorted(versions):
+            row.versions_monotonic = False
+    db.close()
+    return row
+
+
+def learner_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> FaultRow:
+    """kill -9 the learner at random moments, restart it each time."""
+    row = FaultRow("kill -9 learner", 0)
+    h = Harness(root / "learner-kills", cells)
+    zcfg = ZenohConfig(listen=[h.fleet.ep("up")])
+    with open_session(zcfg) as session:
+        subs = [
+            session.declare_subscriber(keys.CELL_STATUS_ALL, h.fleet.on_cell),
+            session.declare_subscriber(keys.LEARNER_STATUS, h.fleet.on_learner),
+            session.declare_subscriber(keys.PARAMS, h.on_params),
+        ]
+        h.start(session)
+        try:
+            h.wait_until(lambda: h.produced() >= 20, 120, "first episodes")
+            for _ in range(n):
+                time.sleep(rng.uniform(0.3, 2.0))
+                h.check_alive()
+                h.kill("learner")
+                row.injected += 1
+                time.sleep(rng.uniform(0.0, 0.5))
+                h.restart("learner")
+            h.settle()
+            h.check_alive()
+        finally:
+            h.stop()
+            for s_ in subs:
+                s_.undeclare()
+    verify(h.fleet.dir, h.fleet.ids, row)
+    versions = [v for _, v in h.params_seen]
+    if versions != sorted(versions):
+        row.versions_monotonic = False
+        row.notes.append("published parameter versions went down")
+    row.crashed = len(h.unexpected_exits)
+    return row
+
+
+def actor_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> FaultRow:
+    """kill -9 an actor in the middle of an episode, restart it each time."""
+    row = FaultRow("kill -9 actor", 0)
+    h = Harness(root / "actor-kills", cells, min_episode_s=0.3)
+    with open_session(ZenohConfig(listen=[h.fleet.ep("up")])) as session:
+        subs = [
+            session.declare_subscriber(keys.CELL_STATUS_ALL, h.fleet.on_cell),
+            session.declare_subscriber(keys.LEARNER_STATUS, h.fleet.on_learner),
+        ]
+        h.start(session)
+        try:
+            h.wait_until(lambda: h.produced() >= 10, 120, "first episodes")
+            for _ in range(n):
+                victim = f"cell-{rng.choice(h.fleet.ids)}"
+                time.sleep(rng.uniform(0.2, 1.0))
+                h.check_alive()
+                h.kill(victim)
+                row.injected += 1
+                h.restart(victim)
+            h.settle()
+            h.check_alive()
+        finally:
+            h.stop()
+            for s_ in subs:
+                s_.undeclare()
+    verify(h.fleet.dir, h.fleet.ids, row)
+    row.crashed = len(h.unexpected_exits)
+    return row
+
+
+def partition(root: Path, seconds: float, cells: int = 2) -> FaultRow:
+    """Cut every cell's link to the learner for ``seconds``; the cells keep spooling and catch up afterwards."""
+    row = FaultRow(f"learner unreachable {seconds:.0f} s", 0)
+    h = Harness(root / "partition", cells, via_proxy=True)
+    assert h.proxy is not None
+    with h.proxy, open_session(ZenohConfig(listen=[h.fleet.ep("up")])) as session:
+        subs = [
+            session.declare_subscriber(keys.CELL_STATUS_ALL, h.fleet.on_cell),
+            session.declare_subscriber(keys.LEARNER_STATUS, h.fleet.on_learner),
+        ]
+        h.start(session)
+        try:
+            h.wait_until(lambda: h.produced() >= 20, 120, "first episodes")
+            before = h.produced()
+            h.proxy.cut()
+            row.injected += 1
+            time.sleep(seconds)
+            during = h.produced() - before
+            with h.fleet.lock:
+                backlog = sum(c.spool_pending for c in h.fleet.cells.values())
+            row.notes.append(f"{during} episodes produced while cut, {backlog} waiting in spools at the end of it")
+            h.proxy.restore()
+            h.settle(timeout=max(120.0, seconds * 4))
+            h.check_alive()
+        finally:
+            h.stop()
+            for s_ in subs:
+                s_.undeclare()
+    verify(h.fleet.dir, h.fleet.ids, row)
+    row.crashed = len(h.unexpected_exits)
+    return row
+
+
+def run(out: Path | None, root: Path, kills: int = 20, partition_s: float = 30.0, seed: int = 0) -> dict[str, Any]:
+    rng = random.Random(seed)
+    rows = [learner_kills(root, kills, rng), actor_kills(root, kills, rng), partition(root, partition_s)]
+    result: dict[str, Any] = {"faults": [r.as_dict() for r in rows], "seed": seed}
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(result, indent=2))
+    return result
+
+
+__all__ = ["CellStatus", "Control", "ControlCommand", "LearnerStatus", "encode", "run"]

@@ -1,0 +1,219 @@
+"""Text detection and recognition with the PP-OCRv4 models that ship inside the rapidocr-onnxruntime wheel,
+plus CTC scoring of given strings, so that a reading can be constrained to the identities the registry expects.
+
+Nothing is downloaded: the ONNX files and the character table come from the installed package. The package's
+own pipeline (angle classifier, sorting, whole-image defaults) is bypassed; only its detector and its model
+files are used.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import unicodedata
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+#: The recogniser's input height; crops are resized to it.
+REC_HEIGHT = 48
+
+
+def _package_root() -> Path:
+    import rapidocr_onnxruntime
+
+    return Path(rapidocr_onnxruntime.__file__).resolve().parent
+
+
+@dataclass(frozen=True)
+class TextBox:
+    """One detected text region: its quadrilateral (clockwise from top-left, frame pixels)."""
+
+    quad: np.ndarray  # (4, 2) float32
+
+    @property
+    def width(self) -> float:
+        q = self.quad
+        return float(max(np.linalg.norm(q[0] - q[1]), np.linalg.norm(q[3] - q[2])))
+
+    @property
+    def height(self) -> float:
+        q = self.quad
+        return float(max(np.linalg.norm(q[0] - q[3]), np.linalg.norm(q[1] - q[2])))
+
+    @property
+    def centre(self) -> tuple[float, float]:
+        c = self.quad.mean(axis=0)
+        return float(c[0]), float(c[1])
+
+
+@dataclass(frozen=True)
+class Recognition:
+    """The recogniser's output for one crop: per-step class probabilities and the greedy text."""
+
+    probs: np.ndarray  # (T, C) float32, softmax over the model's classes (0 = CTC blank)
+    text: str  # greedy decode, NFKC-normalised
+    char_probs: tuple[float, ...]  # probability of each emitted character
+    char_steps: tuple[int, ...]  # time step at which each character was emitted
+
+
+class OcrEngine:
+    """Detector and recogniser sessions, loaded once (about a second) and shared; thread-safe."""
+
+    def __init__(self, threads: int = 2, det_max_side: int = 640) -> None:
+        import onnxruntime as ort
+        import yaml
+        from rapidocr_onnxruntime.ch_ppocr_det import TextDetector
+
+        root = _package_root()
+        cfg: dict[str, Any] = yaml.safe_load((root / "config.yaml").read_text())
+        det_cfg = dict(cfg["Det"])
+        det_cfg.update(
+            model_path=str(root / det_cfg["model_path"]),
+            limit_side_len=det_max_side,
+            limit_type="max",
+            intra_op_num_threads=threads,
+            inter_op_num_threads=1,
+            box_thresh=0.5,
+            unclip_ratio=1.6,
+        )
+        self._det = TextDetector(det_cfg)
+        opts = ort.SessionOptions()
+        opts.log_severity_level = 4
+        opts.intra_op_num_threads = threads
+        opts.inter_op_num_threads = 1
+        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
+        rec_path = root / cfg["Rec"]["model_path"]
+        self._rec = ort.InferenceSession(str(rec_path), sess_options=opts, providers=["CPUExecutionProvider"])
+        meta = self._rec.get_modelmeta().custom_metadata_map
+        chars = meta["character"].splitlines()
+        # CTC classes: 0 is the blank, then the model's table, then a space (the training-time layout)
+        self.classes: list[str] = ["", *(unicodedata.normalize("NFKC", c) for c in chars), " "]
+        self._input = self._rec.get_inputs()[0].name
+        self._lock = threading.Lock()
+        self.det_max_side = det_max_side
+
+    # -- detection
+    def detect(self, image: np.ndarray, max_side: int | None = None) -> list[TextBox]:
+        """Text quadrilaterals in a BGR image."""
+        with self._lock:
+            if max_side is not None and max_side != self.det_max_side:
+                self._det.limit_side_len = max_side
+            try:
+                boxes, _ = self._det(image)
+            finally:
+                self._det.limit_side_len = self.det_max_side
+        if boxes is None or len(boxes) == 0:
+            return []
+        return [TextBox(np.asarray(b, dtype=np.float32)) for b in boxes]
+
+    # -- recognition
+    @staticmethod
+    def crop(image: np.ndarray, quad: np.ndarray, pad: float = 0.0) -> np.ndarray:
+        """Rectify a quadrilateral to an upright crop (perspective warp), optionally padded by ``pad`` heights."""
+        q = np.asarray(quad, dtype=np.float32).copy()
+        if pad:
+            c = q.mean(axis=0)
+            h = float(max(np.linalg.norm(q[0] - q[3]), np.linalg.norm(q[1] - q[2])))
+            w = float(max(np.linalg.norm(q[0] - q[1]), np.linalg.norm(q[3] - q[2])))
+            ux = (q[1] - q[0]) / max(np.linalg.norm(q[1] - q[0]), 1e-6)
+            uy = (q[3] - q[0]) / max(np.linalg.norm(q[3] - q[0]), 1e-6)
+            sx, sy = (w / 2 + pad * h) / max(w / 2, 1e-6), (h / 2 + pad * h) / max(h / 2, 1e-6)
+            rel = q - c
+            q = c + np.outer(rel @ ux, ux) * sx + np.outer(rel @ uy, uy) * sy
+        w = max(4, round(max(np.linalg.norm(q[0] - q[1]), np.linalg.norm(q[3] - q[2]))))
+        h = max(4, round(max(np.linalg.norm(q[0] - q[3]), np.linalg.norm(q[1] - q[2]))))
+        dst = np.array([[0, 0], [w, 0], [w, h], [0, h]], dtype=np.float32)
+        m = cv2.getPerspectiveTransform(q.astype(np.float32), dst)
+        return cv2.warpPerspective(image, m, (w, h), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+
+    def recognize(self, crops: Sequence[np.ndarray]) -> list[Recognition]:
+        """Run the recogniser on upright BGR crops, in one batch padded to the widest."""
+        if not crops:
+            return []
+        ratios = [c.shape[1] / max(c.shape[0], 1) for c in crops]
+        width = max(int(REC_HEIGHT * max(max(ratios), 320 / REC_HEIGHT)), 16)
+        batch = np.zeros((len(crops), 3, REC_HEIGHT, width), dtype=np.float32)
+        for i, (c, r) in enumerate(zip(crops, ratios, strict=True)):
+            w = min(width, max(1, math.ceil(REC_HEIGHT * r)))
+            img = cv2.resize(c, (w, REC_HEIGHT)).astype(np.float32)
+            batch[i, :, :, :w] = (img.transpose(2, 0, 1) / 255.0 - 0.5) / 0.5
+        with self._lock:
+            probs = self._rec.run(None, {self._input: batch})[0]
+        return [self._greedy(p, math.ceil(probs.shape[1] * min(1.0, REC_HEIGHT * r / width)) + 1)
+                for p, r in zip(probs, ratios, strict=True)]
+
+    def _greedy(self, probs: np.ndarray, steps: int) -> Recognition:
+        p = probs[: max(1, min(steps, probs.shape[0]))]
+        idx = p.argmax(axis=1)
+        text: list[str] = []
+        cps: list[float] = []
+        where: list[int] = []
+        prev = -1
+        for t, k in enumerate(idx):
+            if k != prev and k != 0:
+                text.append(self.classes[k] if k < len(self.classes) else "")
+                cps.append(float(p[t, k]))
+                where.append(t)
+            prev = int(k)
+        return Recognition(p.astype(np.float32), "".join(text), tuple(cps), tuple(where))
+
+    # -- scoring given strings
+    def alphabet_matrix(self, alphabet: str) -> np.ndarray:
+        """(C, len(alphabet) + 2) 0/1 matrix folding the model's classes onto blank, the alphabet, other."""
+        cache = getattr(self, "_fold_cache", None)
+        if cache is None:
+            cache = self._fold_cache = {}
+        if alphabet not in cache:
+            m = np.zeros((len(self.classes), len(alphabet) + 2), dtype=np.float32)
+            m[0, 0] = 1.0
+            for k, ch in enumerate(self.classes[1:], start=1):
+                j = alphabet.find(ch) if len(ch) == 1 else -1
+                m[k, 1 + j if j >= 0 else len(alphabet) + 1] = 1.0
+            cache[alphabet] = m
+        return cache[alphabet]
+
+
+def ctc_log_prob(logp: np.ndarray, labels: Sequence[int], blank: int = 0) -> float:
+    """log P(labels | x) under CTC, by the forward algorithm over (T, A) log-probabilities."""
+    t_len = logp.shape[0]
+    ext = [blank]
+    for lab in labels:
+        ext += [lab, blank]
+    s = len(ext)
+    if t_len == 0 or (len(labels) and t_len < len(labels)):
+        return -math.inf
+    ext_a = np.array(ext)
+    skip = np.zeros(s, dtype=bool)
+    for i in range(2, s):
+        skip[i] = ext[i] != blank and ext[i] != ext[i - 2]
+    alpha = np.full(s, -np.inf)
+    alpha[0] = logp[0, blank]
+    if s > 1:
+        alpha[1] = logp[0, ext[1]]
+    for t in range(1, t_len):
+        a1 = np.concatenate([[-np.inf], alpha[:-1]])
+        a2 = np.where(skip, np.concatenate([[-np.inf, -np.inf], alpha[:-2]]), -np.inf)
+        alpha = np.logaddexp(np.logaddexp(alpha, a1), a2) + logp[t, ext_a]
+    return float(np.logaddexp(alpha[-1], alpha[-2]) if s > 1 else alpha[-1])
+
+
+def neighbours(word: str, alphabet: str) -> Iterable[str]:
+    """Every string one substitution, deletion or insertion (over ``alphabet``) away from ``word``."""
+    seen = {word}
+    for i in range(len(word)):
+        for ch in alphabet:
+            if ch != word[i]:
+                seen.add(word[:i] + ch + word[i + 1 :])
+        if len(word) > 1:
+            seen.add(word[:i] + word[i + 1 :])
+    for i in range(len(word) + 1):
+        for ch in alphabet:
+            seen.add(word[:i] + ch + word[i:])
+    seen.discard(word)
+    seen.discard("")
+    return sorted(seen)
