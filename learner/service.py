@@ -237,7 +237,9 @@ class Learner:
             return
         self._rec_time()
         self._selections.append(ep.selection)
-        self.rec.scalar("learner/coarse_share", sum(1 for s in self._selections if s == 0) / len(self._selections))
+        self.rec.scalar(
+            "learner/coarse_share", sum(1 for s in self._selections if s == 0) / len(self._selections)
+        )
         self.rec.scalar(f"learner/staleness/{ep.cell_id}", float(max(self.version - ep.policy_version, 0)))
         if ep.reward is None:
             return
@@ -339,15 +341,19 @@ class Learner:
 
     def _label(self, episode_id: str, reward: float, note: str = "") -> dict[str, Any]:
         """A person sets or corrects a reward: the store changes first, then the replay buffer follows."""
+        if not 0.0 <= reward <= 1.0:
+            raise CommandError(422, f"reward: {reward!r} is outside [0, 1]")
         try:
             lab = self.store.label(episode_id, reward, "human", note)
         except KeyError:
             raise CommandError(404, f"no stored episode with id {episode_id!r}") from None
         pos = self.positions.get(episode_id)
-        if pos is not None:
-            self.sac.set_reward(pos, reward)
-            buffer = "updated"
-        else:
+        buffer = "updated"
+        try:
+            if pos is None:
+                raise KeyError(episode_id)
+            self.sac.set_reward(pos, reward, episode_id)
+        except (KeyError, IndexError):  # never buffered (reward was unknown) or overwritten since
             pos = self._add(lab.episode, reward)
             buffer = "added"
         self.labels_applied += 1
@@ -355,9 +361,13 @@ class Learner:
         ep = lab.episode
         self.rec.log(
             f"cells/{ep.cell_id}/log",
-            rr.TextLog(f"episode {ep.seq} relabelled {lab.previous} -> {reward:g} by a person {note}".strip()),
+            rr.TextLog(
+                f"episode {ep.seq} relabelled {lab.previous} -> {reward:g} by a person {note}".strip()
+            ),
         )
-        log.info("episode %s labelled %s -> %s (buffer %s at %d)", episode_id, lab.previous, reward, buffer, pos)
+        log.info(
+            "episode %s labelled %s -> %s (buffer %s at %d)", episode_id, lab.previous, reward, buffer, pos
+        )
         return {
             "episode_id": episode_id,
             "previous": lab.previous,

@@ -10,6 +10,10 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from ltdom.commands.faults import faults as faults_command
+from ltdom.commands.router import router as router_command
+from ltdom.commands.status import status as status_command
+
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="ltdom: learning to singulate one layer.")
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks that write JSON figures.")
 app.add_typer(bench_app, name="bench")
@@ -56,6 +60,9 @@ def up(
     material: Annotated[str, typer.Option(help="Material of the simulated stacks.")] = "printer_paper",
     timeout_s: Annotated[float, typer.Option(help="Give up after this many seconds.")] = 900.0,
     progress: Annotated[bool, typer.Option(help="Show the progress bar.")] = True,
+    viewer: Annotated[
+        bool, typer.Option(help="Also start Rerun's web viewer on 127.0.0.1 and stream to it live.")
+    ] = False,
     min_episode_s: Annotated[
         float, typer.Option(min=0.0, help="Pace each simulated episode to at least this many seconds.")
     ] = 0.05,
@@ -79,6 +86,7 @@ def up(
         timeout_s=timeout_s,
         material=material,
         progress=progress and sys.stderr.isatty(),
+        viewer=viewer,
         min_episode_s=min_episode_s,
     )
     result = run_up(opts, console, stop)
@@ -88,6 +96,11 @@ def up(
         summary.write_text(json.dumps(result, indent=2))
     ok = not result.get("failure") and result["lost"] == 0
     raise typer.Exit(0 if ok else 1)
+
+
+app.command("status")(status_command)
+app.command("router")(router_command)
+app.command("faults")(faults_command)
 
 
 @bench_app.command("transport")

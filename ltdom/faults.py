@@ -20,7 +20,11 @@ from ltdom.up import Fleet, UpOptions, free_port, summarize
 from shared import keys
 from shared.codec import WireError
 from shared.config import ZenohConfig
-from shared.messages import CellState, CellStatus, Control, ControlCommand, LearnerStatus, PolicyParams, decode, encode
+from shared.messages import (
+    CellState,
+    PolicyParams,
+    decode,
+)
 from shared.zenoh_session import open_session
 
 
@@ -126,8 +130,12 @@ class TcpProxy:
 class Harness:
     """A fleet that runs until told to stop, watched over Zenoh, with helpers to kill and restart services."""
 
-    def __init__(self, run_dir: Path, cells: int, via_proxy: bool = False, min_episode_s: float = 0.05) -> None:
-        self.opts = UpOptions(cells=cells, episodes=10**9, run_dir=run_dir, progress=False, min_episode_s=min_episode_s)
+    def __init__(
+        self, run_dir: Path, cells: int, via_proxy: bool = False, min_episode_s: float = 0.05
+    ) -> None:
+        self.opts = UpOptions(
+            cells=cells, episodes=10**9, run_dir=run_dir, progress=False, min_episode_s=min_episode_s
+        )
         self.fleet = Fleet(self.opts)
         self.proxy: TcpProxy | None = TcpProxy(self.fleet.ports["learner"]) if via_proxy else None
         self.params_seen: list[tuple[float, int]] = []
@@ -173,7 +181,9 @@ class Harness:
                 return
             dead = self.fleet.dead()
             if dead:
-                tail = (self.fleet.dir / f"{dead[0]}.log").read_text(errors="replace").strip().splitlines()[-1:]
+                tail = (
+                    (self.fleet.dir / f"{dead[0]}.log").read_text(errors="replace").strip().splitlines()[-1:]
+                )
                 raise RuntimeError(f"{dead[0]} exited while waiting for {what}: {' '.join(tail)}")
             time.sleep(0.1)
         raise TimeoutError(f"timed out after {timeout:.0f} s waiting for {what}")
@@ -197,10 +207,18 @@ class Harness:
                 self.unexpected_exits.append(name)
 
     def settle(self, timeout: float = 120.0) -> None:
-        """Pause the cells and wait until every spool has drained into the learner."""
-        self.fleet.pause_all()
+        """Pause the cells and wait until every spool has drained into the learner.
+
+        The pause is repeated each second: a Control put is not durable, and a cell that was starting up
+        would miss a single one.
+        """
+        last_pause = 0.0
 
         def settled() -> bool:
+            nonlocal last_pause
+            if time.time() - last_pause > 1.0:
+                self.fleet.pause_all()
+                last_pause = time.time()
             with self.fleet.lock:
                 cells = dict(self.fleet.cells)
                 ls = self.fleet.learner
@@ -208,7 +226,9 @@ class Harness:
                 return False
             now = time.time()
             ok = all(
-                c.state in (CellState.PAUSED, CellState.STOPPED) and c.spool_pending == 0 and now - c.sent_at < 2
+                c.state in (CellState.PAUSED, CellState.STOPPED)
+                and c.spool_pending == 0
+                and now - c.sent_at < 2
                 for c in cells.values()
             )
             return ok and ls.episodes_stored >= sum(c.episodes_done for c in cells.values())
@@ -233,7 +253,8 @@ def verify(run_dir: Path, ids: list[str], row: FaultRow) -> FaultRow:
     row.duplicated = int(dup)
     for cid in ids:
         versions = [
-            r[0] for r in db.execute("SELECT policy_version FROM episodes WHERE cell_id = ? ORDER BY seq", (cid,))
+            r[0]
+            for r in db.execute("SELECT policy_version FROM episodes WHERE cell_id = ? ORDER BY seq", (cid,))
         ]
         if versions != sorted(versions):
             row.versions_monotonic = False
@@ -327,7 +348,9 @@ def partition(root: Path, seconds: float, cells: int = 2) -> FaultRow:
             during = h.produced() - before
             with h.fleet.lock:
                 backlog = sum(c.spool_pending for c in h.fleet.cells.values())
-            row.notes.append(f"{during} episodes produced while cut, {backlog} waiting in spools at the end of it")
+            row.notes.append(
+                f"{during} episodes produced while cut, {backlog} waiting in spools at the end of it"
+            )
             h.proxy.restore()
             h.settle(timeout=max(120.0, seconds * 4))
             h.check_alive()
@@ -340,14 +363,155 @@ def partition(root: Path, seconds: float, cells: int = 2) -> FaultRow:
     return row
 
 
-def run(out: Path | None, root: Path, kills: int = 20, partition_s: float = 30.0, seed: int = 0) -> dict[str, Any]:
+def fuzz(root: Path, per_key: int, rng: random.Random) -> dict[str, Any]:
+    """Hostile input to every key the services listen on while two cells run; all must stay up."""
+    from ltdom import fuzz as fz
+    from shared.messages import Episode
+
+    h = Harness(root / "fuzz", 2)
+    result: dict[str, Any] = {}
+    with open_session(ZenohConfig(listen=[h.fleet.ep("up")])) as session:
+        subs = [
+            session.declare_subscriber(keys.CELL_STATUS_ALL, h.fleet.on_cell),
+            session.declare_subscriber(keys.LEARNER_STATUS, h.fleet.on_learner),
+        ]
+        h.start(session)
+        try:
+            h.wait_until(lambda: h.produced() >= 10, 120, "first episodes")
+            qcfg = ZenohConfig(connect=[h.fleet.ep("learner"), h.fleet.ep("reward")])
+            with open_session(qcfg) as q:
+                time.sleep(0.5)
+                result["episodes"] = fz.fuzz_episodes(q, per_key, rng)
+                result["replayed"] = fz.replayed(q, max(10, per_key // 100), rng)
+                result["huge"] = fz.huge(q)
+                result["reward"] = fz.fuzz_reward(q, per_key, rng)
+            result["puts"] = fz.fuzz_puts(session, per_key, rng)
+            time.sleep(2.0)
+            h.check_alive()
+            h.settle()
+            with h.fleet.lock:
+                ls = h.fleet.learner
+                cells = dict(h.fleet.cells)
+            result["rejected"] = {
+                "learner": dict(ls.rejected) if ls else {},
+                **{f"cell-{c}": dict(st.rejected) for c, st in cells.items()},
+            }
+        finally:
+            h.stop()
+            for s_ in subs:
+                s_.undeclare()
+    result["crashed"] = h.unexpected_exits
+    result["exit_codes"] = {n: p.returncode for n, p in h.fleet.procs.items()}
+    db = sqlite3.connect(f"file:{h.fleet.dir / 'data' / 'learner' / 'episodes.sqlite'}?mode=ro", uri=True)
+    invalid = 0
+    for (payload,) in db.execute("SELECT payload FROM episodes"):
+        try:
+            decode(Episode, payload)
+        except WireError:
+            invalid += 1
+    replay_ids = set(result["replayed"].pop("episode_ids"))
+    stored = {r[0] for r in db.execute("SELECT episode_id FROM episodes")}
+    foreign = db.execute("SELECT COUNT(*) FROM episodes WHERE cell_id NOT IN ('a', 'b')").fetchone()[0]
+    result["store"] = {
+        "invalid_rows": invalid,
+        "unknown_cell_rows": int(foreign),
+        "replayed_stored": len(replay_ids & stored),
+        "replayed_sent_unique": len(replay_ids),
+    }
+    db.close()
+    return result
+
+
+def run(
+    out: Path | None,
+    root: Path,
+    kills: int = 20,
+    partition_s: float = 30.0,
+    fuzz_per_key: int = 10_000,
+    soak_s: float = 1800.0,
+    soak_cells: int = 4,
+    seed: int = 0,
+) -> dict[str, Any]:
+    """Every fault scenario, the fuzzer and the soak; returns (and writes) the JSON report."""
     rng = random.Random(seed)
     rows = [learner_kills(root, kills, rng), actor_kills(root, kills, rng), partition(root, partition_s)]
     result: dict[str, Any] = {"faults": [r.as_dict() for r in rows], "seed": seed}
+    result["fuzz"] = fuzz(root, fuzz_per_key, rng)
+    result["soak"] = soak(root, soak_s, soak_cells) if soak_s > 0 else None
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(json.dumps(result, indent=2))
     return result
 
 
-__all__ = ["CellStatus", "Control", "ControlCommand", "LearnerStatus", "encode", "run"]
+def _proc_stats(pid: int) -> tuple[int, int]:
+    """Resident memory (kB) and open descriptors of one process, from /proc."""
+    rss = 0
+    with open(f"/proc/{pid}/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                rss = int(line.split()[1])
+    fds = len(os.listdir(f"/proc/{pid}/fd"))
+    return rss, fds
+
+
+def soak(root: Path, seconds: float, cells: int = 4, warmup_frac: float = 0.3) -> dict[str, Any]:
+    """Run ``cells`` simulated cells for ``seconds``; memory and descriptors after warm-up must stay flat."""
+    h = Harness(root / "soak", cells)
+    samples: dict[str, list[tuple[float, int, int]]] = {}
+    pending: list[tuple[float, int]] = []
+    with open_session(ZenohConfig(listen=[h.fleet.ep("up")])) as session:
+        subs = [
+            session.declare_subscriber(keys.CELL_STATUS_ALL, h.fleet.on_cell),
+            session.declare_subscriber(keys.LEARNER_STATUS, h.fleet.on_learner),
+        ]
+        h.start(session)
+        try:
+            h.wait_until(lambda: h.produced() >= 10, 120, "first episodes")
+            t0 = time.time()
+            while time.time() - t0 < seconds:
+                h.check_alive()
+                now = time.time() - t0
+                for name, p in h.fleet.procs.items():
+                    if p.poll() is None:
+                        rss, fds = _proc_stats(p.pid)
+                        samples.setdefault(name, []).append((now, rss, fds))
+                with h.fleet.lock:
+                    pending.append((now, sum(c.spool_pending for c in h.fleet.cells.values())))
+                time.sleep(max(1.0, seconds / 200))
+            produced_during = h.produced()
+            h.settle()
+            h.check_alive()
+        finally:
+            h.stop()
+            for s_ in subs:
+                s_.undeclare()
+    row = verify(h.fleet.dir, h.fleet.ids, FaultRow(f"soak {cells} cells {seconds:.0f} s", 0))
+    per_proc: dict[str, Any] = {}
+    for name, rows in samples.items():
+        warm = [r for r in rows if r[0] >= warmup_frac * seconds] or rows
+        rss0, rss1 = warm[0][1], warm[-1][1]
+        per_proc[name] = {
+            "rss_kb_after_warmup": rss0,
+            "rss_kb_end": rss1,
+            "rss_growth": round((rss1 - rss0) / max(rss0, 1), 4),
+            "fds_after_warmup": warm[0][2],
+            "fds_end": warm[-1][2],
+            "fds_max": max(r[2] for r in warm),
+        }
+    half = [p for t, p in pending if t >= seconds / 2]
+    return {
+        "seconds": seconds,
+        "cells": cells,
+        "produced": row.produced,
+        "produced_during_soak": produced_during,
+        "stored": row.stored,
+        "lost": row.lost,
+        "duplicated": row.duplicated,
+        "crashed": len(h.unexpected_exits),
+        "max_rss_growth": max((v["rss_growth"] for v in per_proc.values()), default=0.0),
+        "fd_growth": max((v["fds_end"] - v["fds_after_warmup"] for v in per_proc.values()), default=0),
+        "spool_pending_second_half_max": max(half, default=0),
+        "spool_pending_end_of_soak": pending[-1][1] if pending else 0,
+        "processes": per_proc,
+    }

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import secrets
 import signal
 import socket
 import sqlite3
@@ -25,7 +26,10 @@ from shared import keys
 from shared.codec import WireError
 from shared.config import ZenohConfig
 from shared.messages import CellState, CellStatus, Control, ControlCommand, LearnerStatus, decode, encode
+from shared.viz import disable_analytics, save_blueprint
 from shared.zenoh_session import open_session
+
+TOKEN_ENV = "LTDOM_API_TOKEN"
 
 
 def free_port() -> int:
@@ -50,6 +54,8 @@ class UpOptions:
     publish_every_updates: int = 15
     min_episode_s: float = 0.05
     progress: bool = True
+    viewer: bool = False
+    http: bool = True
     extra_actor: dict[str, Any] = field(default_factory=dict)
     extra_learner: dict[str, Any] = field(default_factory=dict)
 
@@ -63,7 +69,11 @@ class Fleet:
         self.dir = (opts.run_dir or Path("runs") / stamp).resolve()
         self.dir.mkdir(parents=True, exist_ok=True)
         self.ids = cell_ids(opts.cells)
-        self.ports = {"learner": free_port(), "reward": free_port(), "up": free_port()}
+        self.ports = {"learner": free_port(), "reward": free_port(), "up": free_port(), "http": free_port()}
+        if opts.viewer:
+            self.ports |= {"viewer_grpc": free_port(), "viewer_web": free_port()}
+        self.token = os.environ.get(TOKEN_ENV, "").strip() or secrets.token_urlsafe(24)
+        self.viewer: subprocess.Popen[bytes] | None = None
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
         self.cells: dict[str, CellStatus] = {}
         self.learner: LearnerStatus | None = None
@@ -73,6 +83,58 @@ class Fleet:
 
     def ep(self, name: str) -> str:
         return f"tcp/127.0.0.1:{self.ports[name]}"
+
+    @property
+    def http_url(self) -> str | None:
+        return f"http://127.0.0.1:{self.ports['http']}" if self.opts.http else None
+
+    @property
+    def viewer_grpc(self) -> str | None:
+        return f"rerun+http://127.0.0.1:{self.ports['viewer_grpc']}/proxy" if self.opts.viewer else None
+
+    @property
+    def viewer_web(self) -> str | None:
+        """The address to open in a browser: the web viewer, connected to the live stream."""
+        if not self.opts.viewer:
+            return None
+        from urllib.parse import quote
+
+        return f"http://127.0.0.1:{self.ports['viewer_web']}/?url={quote(self.viewer_grpc or '', safe='')}"
+
+    def start_viewer(self) -> None:
+        """Rerun's web viewer and its gRPC proxy, both bound to 127.0.0.1; the services stream to the proxy."""
+        if not self.opts.viewer:
+            return
+        log = open(self.dir / "viewer.log", "ab")
+        self.viewer = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "rerun_cli",
+                "--serve-web",
+                "--bind",
+                "127.0.0.1",
+                "--port",
+                str(self.ports["viewer_grpc"]),
+                "--web-viewer-port",
+                str(self.ports["viewer_web"]),
+                "--hide-welcome-screen",
+            ],
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+        log.close()
+        _wait_port(self.ports["viewer_grpc"], 20.0)
+
+    def stop_viewer(self) -> None:
+        if self.viewer is not None and self.viewer.poll() is None:
+            self.viewer.send_signal(signal.SIGTERM)
+            try:
+                self.viewer.wait(timeout=10)
+            except subprocess.TimeoutExpired:
+                os.killpg(self.viewer.pid, signal.SIGKILL)
+                self.viewer.wait()
 
     def configs(self) -> dict[str, dict[str, Any]]:
         data = self.dir / "data"
@@ -84,6 +146,9 @@ class Fleet:
                 "known_cells": self.ids,
                 "recording": str(self.dir / "learner.rrd"),
                 "recording_id": self.recording_id,
+                "viewer_url": self.viewer_grpc,
+                "http_host": "127.0.0.1",
+                "http_port": self.ports["http"] if self.opts.http else None,
                 **self.opts.extra_learner,
             },
             "reward": {
@@ -104,6 +169,7 @@ class Fleet:
                 "hardware": {"sim": {"seed": 1 + i, "material": self.opts.material}},
                 "recording": str(self.dir / f"cell-{cid}.rrd"),
                 "recording_id": self.recording_id,
+                "viewer_url": self.viewer_grpc,
                 **self.opts.extra_actor,
             }
         return out
@@ -121,7 +187,7 @@ class Fleet:
 
     def spawn_one(self, name: str) -> None:
         """Start (or restart) one service; its log is appended to, so restarts keep their history."""
-        env = {**os.environ, "RERUN_TELEMETRY_DISABLED": "1", "OMP_NUM_THREADS": "1"}
+        env = {**os.environ, "OMP_NUM_THREADS": "1", TOKEN_ENV: self.token}
         log = open(self.dir / f"{name}.log", "ab")
         self.procs[name] = subprocess.Popen(
             self.command(name), stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True
@@ -227,10 +293,23 @@ def up(
             session.declare_subscriber(keys.CELL_STATUS_ALL, fleet.on_cell),
             session.declare_subscriber(keys.LEARNER_STATUS, fleet.on_learner),
         ]
+        disable_analytics()
+        save_blueprint(fleet.ids, fleet.dir / "ltdom.rbl")
+        token_file = fleet.dir / "api_token"
+        token_file.write_text(fleet.token + "\n")
+        token_file.chmod(0o600)
+        fleet.start_viewer()
         fleet.spawn()
         console.print(
             f"[bold]ltdom up[/]: {opts.cells} cells, target {opts.episodes} episodes, run dir {fleet.dir}"
         )
+        if fleet.http_url:
+            console.print(
+                f"HTTP API: {fleet.http_url}  (docs {fleet.http_url}/docs, `ltdom status --url {fleet.http_url}`;"
+                f" bearer token in {token_file})"
+            )
+        if fleet.viewer_web:
+            console.print(f"Rerun web viewer (live): {fleet.viewer_web}")
         started = time.time()
         try:
             fleet.session = session
@@ -238,11 +317,15 @@ def up(
         finally:
             fleet.terminate([n for n in fleet.procs if n.startswith("cell-")])
             fleet.terminate(["reward", "learner"])
+            fleet.stop_viewer()
             for s in subs:
                 s.undeclare()
     summary = summarize(fleet.dir, fleet.ids)
     summary["wall_s"] = round(time.time() - started, 1)
     summary["exit_codes"] = {n: p.returncode for n, p in fleet.procs.items()}
+    summary["http_url"] = fleet.http_url
+    summary["viewer_url"] = fleet.viewer_web
+    summary["blueprint"] = str(fleet.dir / "ltdom.rbl")
     if failure:
         summary["failure"] = failure
     return summary
@@ -333,4 +416,18 @@ def print_summary(summary: dict[str, Any], console: Console) -> None:
         console.print(f"[red]failure: {summary['failure']}[/]")
     recs = summary["recordings"]
     if recs:
-        console.print(f"Rerun recording: {summary['run_dir']}/*.rrd — open with: rerun {' '.join(recs)}")
+        bp = summary.get("blueprint") or ""
+        console.print(
+            f"Rerun recording: {summary['run_dir']}/*.rrd — open with: rerun {' '.join(recs)} {bp}".rstrip()
+        )
+
+
+def _wait_port(port: int, timeout: float) -> bool:
+    """Wait until something listens on 127.0.0.1:port (the viewer's proxy), so no early log is dropped."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return True
+        time.sleep(0.1)
+    return False

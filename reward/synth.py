@@ -51,7 +51,7 @@ class Frame:
     kind: LayerKind
     material: str
     tilt_deg: float
-    region: tuple[float, float, float, float]  # where the identity was placed, normalised (x0, y0, x1, y1)
+    region: tuple[float, float, float, float] | None  # the layout's region (normalised x0, y0, x1, y1), if any
 
 
 @lru_cache(maxsize=1)
@@ -324,17 +324,23 @@ def _paper(material: str, rng: np.random.Generator) -> tuple[tuple[int, int, int
     return (int(tint[0]), int(tint[1]), int(tint[2])), (ink[0], ink[1], ink[2]), float(rng.uniform(0.15, 0.5))
 
 
+#: Where each layout's page number lies in the post-grasp frame (normalised x0, y0, x1, y1): a stack's registry
+#: entry carries this region, the reader looks only there.
+LAYOUT_REGIONS: dict[str, tuple[float, float, float, float]] = {
+    "footer_outer": (0.5, 0.5, 0.98, 0.98),
+    "header_outer": (0.5, 0.02, 0.98, 0.5),
+    "footer_center": (0.26, 0.52, 0.74, 0.98),
+}
+
+
 def _default_target(kind: LayerKind, layout: Layout, rng: np.random.Generator) -> tuple[float, float]:
-    """Where the identity lands in the frame: the margin of the page the camera looks at, give or take."""
+    """Where the identity lands in the frame: the middle of its layout's region, give or take 40 px."""
     if kind == "qr":
         u, v = rng.uniform(0.3, 0.7), rng.uniform(0.35, 0.7)
-    elif layout == "footer_outer":
-        u, v = rng.uniform(0.6, 0.85), rng.uniform(0.62, 0.85)
-    elif layout == "header_outer":
-        u, v = rng.uniform(0.6, 0.85), rng.uniform(0.15, 0.38)
-    else:
-        u, v = rng.uniform(0.35, 0.65), rng.uniform(0.65, 0.85)
-    return FRAME_W * float(u), FRAME_H * float(v)
+        return FRAME_W * float(u), FRAME_H * float(v)
+    x0, y0, x1, y1 = LAYOUT_REGIONS[layout]
+    jit = rng.uniform(-40.0, 40.0, 2)
+    return FRAME_W * (x0 + x1) / 2 + float(jit[0]), FRAME_H * (y0 + y1) / 2 + float(jit[1])
 
 
 def render_frame(
@@ -354,9 +360,9 @@ def render_frame(
     ).astype(np.uint8)
     dst = target or _default_target(kind, layout, rng)
     if kind == "qr":
-        module_px = float(rng.uniform(2.2, 4.0))
+        scale = float(rng.uniform(1.0, 1.5))
+        module_px = float(rng.uniform(3.0, 6.0)) / scale  # 3 to 6 px a module in the frame, seen square on
         canvas, centre = fabric_canvas(identity, rng, module_px=module_px)
-        scale = float(rng.uniform(1.1, 1.6))
         glare = float(rng.uniform(0.0, 0.3))
         keep_r = 27 * module_px * scale
     else:
@@ -373,11 +379,5 @@ def render_frame(
     )
     _occlude(frame, rng, (float(dst[0]), float(dst[1])), keep_r)
     frame = degrade(frame, rng, glare)
-    r = keep_r / 1.5
-    region = (
-        max(0.0, (dst[0] - r) / FRAME_W),
-        max(0.0, (dst[1] - r) / FRAME_H),
-        min(1.0, (dst[0] + r) / FRAME_W),
-        min(1.0, (dst[1] + r) / FRAME_H),
-    )
+    region = None if kind == "qr" else LAYOUT_REGIONS[layout]
     return Frame(frame, identity, kind, material, tilt_deg, region)

@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any, Literal, TypeVar
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 
 class StrictModel(BaseModel):
@@ -69,8 +69,8 @@ def _one_line(cls: type[BaseModel], exc: ValidationError) -> str:
 class ZenohConfig(StrictModel):
     """How a service joins the Zenoh network."""
 
-    mode: Literal["peer", "client"] = "peer"
-    """peer: listen on loopback and connect to named peers; client: connect to the router endpoints."""
+    mode: Literal["peer", "client", "router"] = "peer"
+    """peer: listen and connect to named peers; client: connect to the router endpoints; router: route for clients."""
     listen: list[str] = Field(default_factory=lambda: ["tcp/127.0.0.1:0"])
     """Endpoints to listen on (peer mode), e.g. tcp/127.0.0.1:7447; port 0 picks a free one."""
     connect: list[str] = Field(default_factory=list)
@@ -83,6 +83,30 @@ class ZenohConfig(StrictModel):
     """User name for Zenoh user/password authentication, if the router requires it."""
     password: str | None = None
     """Password for Zenoh user/password authentication."""
+    auth_dictionary: Path | None = None
+    """On a listening router or peer: file of `user:password` lines that may connect (enables authentication)."""
+    tls_root_ca: Path | None = None
+    """CA certificate (PEM) that signs the TLS listener's certificate; required for tls/ endpoints."""
+    tls_listen_cert: Path | None = None
+    """Certificate (PEM) this node presents on its tls/ listen endpoints."""
+    tls_listen_key: Path | None = None
+    """Private key (PEM) of tls_listen_cert."""
+
+    @model_validator(mode="after")
+    def _tls_and_auth(self) -> ZenohConfig:
+        uses_tls = any(e.startswith("tls/") for e in [*self.listen, *self.connect])
+        if uses_tls and self.tls_root_ca is None:
+            raise ValueError("tls/ endpoints need tls_root_ca")
+        if any(e.startswith("tls/") for e in self.listen) and (
+            self.tls_listen_cert is None or self.tls_listen_key is None
+        ):
+            raise ValueError("tls/ listen endpoints need tls_listen_cert and tls_listen_key")
+        if (self.user is None) != (self.password is None):
+            raise ValueError("user and password go together")
+        for f in (self.auth_dictionary, self.tls_root_ca, self.tls_listen_cert, self.tls_listen_key):
+            if f is not None and not Path(f).is_file():
+                raise ValueError(f"file {f} does not exist")
+        return self
 
     @field_validator("listen", "connect")
     @classmethod

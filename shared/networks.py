@@ -109,18 +109,31 @@ def vector_encoder(in_dim: int) -> nn.Sequential:
 
 
 class CrossAttentionLayer(nn.Module):
-    """Post-norm cross-attention layer: the query attends to a context, then a feed-forward block."""
+    """Post-norm multi-head cross-attention layer (one query token, a short context), then feed-forward.
+
+    Written out rather than through ``nn.MultiheadAttention``: with one query and two keys the per-call
+    overhead of the fused kernels is several times the arithmetic.
+    """
 
     def __init__(self, d: int = LATENT, heads: int = HEADS, ffn: int = FFN) -> None:
         super().__init__()
-        self.attn = nn.MultiheadAttention(d, heads, dropout=0.0, batch_first=True)
+        self.heads = heads
+        self.q = nn.Linear(d, d)
+        self.kv = nn.Linear(d, 2 * d)
+        self.out = nn.Linear(d, d)
         self.norm1 = nn.LayerNorm(d)
         self.ff = nn.Sequential(nn.Linear(d, ffn), nn.ReLU(), nn.Linear(ffn, d))
         self.norm2 = nn.LayerNorm(d)
 
     def forward(self, query: torch.Tensor, context: torch.Tensor) -> torch.Tensor:
-        a, _ = self.attn(query, context, context, need_weights=False)
-        x = self.norm1(query + a)
+        """query (B, d), context (B, T, d) -> (B, d)."""
+        b, t, d = context.shape
+        h = self.heads
+        q = self.q(query).view(b, 1, h, d // h)
+        k, v = self.kv(context).view(b, t, 2, h, d // h).unbind(2)
+        w = torch.softmax((q * k).sum(-1) * (d // h) ** -0.5, dim=1)  # (B, T, h)
+        a = (w[..., None] * v).sum(1).reshape(b, d)
+        x = self.norm1(query + self.out(a))
         return self.norm2(x + self.ff(x))
 
 
@@ -132,11 +145,11 @@ class CrossAttention(nn.Module):
         self.layers = nn.ModuleList(CrossAttentionLayer() for _ in range(layers))
 
     def forward(self, ind: torch.Tensor, thu: torch.Tensor) -> torch.Tensor:
-        q = ind[:, None, :]
+        q = ind
         ctx = torch.stack((ind, thu), dim=1)
         for layer in self.layers:
             q = layer(q, ctx)
-        return q[:, 0, :]
+        return q
 
 
 class MultisensoryExtractor(BaseFeaturesExtractor):

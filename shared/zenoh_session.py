@@ -18,15 +18,21 @@ def build_zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
     c.insert_json5("scouting/multicast/enabled", json.dumps(cfg.multicast_scouting))
     c.insert_json5("scouting/gossip/enabled", json.dumps(cfg.gossip_scouting))
     c.insert_json5("connect/endpoints", json.dumps(cfg.connect))
-    if cfg.mode == "peer":
-        c.insert_json5("listen/endpoints", json.dumps(cfg.listen))
-    else:
-        c.insert_json5("listen/endpoints", "[]")
+    c.insert_json5("listen/endpoints", json.dumps(cfg.listen if cfg.mode != "client" else []))
+    auth: dict[str, str] = {}
     if cfg.user is not None:
-        c.insert_json5(
-            "transport/auth/usrpwd",
-            json.dumps({"user": cfg.user, "password": cfg.password or ""}),
-        )
+        auth.update(user=cfg.user, password=cfg.password or "")
+    if cfg.auth_dictionary is not None:
+        auth["dictionary_file"] = str(cfg.auth_dictionary)
+    if auth:
+        c.insert_json5("transport/auth/usrpwd", json.dumps(auth))
+    if cfg.tls_root_ca is not None:
+        tls = {"root_ca_certificate": str(cfg.tls_root_ca)}
+        if cfg.tls_listen_cert is not None and cfg.tls_listen_key is not None:
+            tls.update(
+                listen_certificate=str(cfg.tls_listen_cert), listen_private_key=str(cfg.tls_listen_key)
+            )
+        c.insert_json5("transport/link/tls", json.dumps(tls))
     return c
 
 

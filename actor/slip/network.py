@@ -118,7 +118,7 @@ def load_weights(path: Path) -> tuple[SlipNet, dict[str, str]]:
         meta = dict(f.metadata() or {})
         if meta.get("format") != "ltdom-slipnet-v1":
             raise ValueError(f"{path} is not an ltdom slip network file (format {meta.get('format')!r})")
-        state = {k: f.get_tensor(k).to(torch.float32) for k in f.keys()}  # noqa: SIM118
+        state = {k: f.get_tensor(k).to(torch.float32) for k in f.keys()}
     expected = {k for k, v in net.state_dict().items() if v.is_floating_point()}
     if set(state) != expected:
         missing, extra = sorted(expected - set(state)), sorted(set(state) - expected)

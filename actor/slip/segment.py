@@ -263,7 +263,9 @@ class SamSegmenter:
 
     def __init__(self, cfg: SegmenterConfig) -> None:
         if cfg.sam_checkpoint is None:
-            raise ValueError("segmenter kind sam needs sam_checkpoint (a local .pth file; nothing is downloaded)")
+            raise ValueError(
+                "segmenter kind sam needs sam_checkpoint (a local .pth file; nothing is downloaded)"
+            )
         if not cfg.sam_checkpoint.is_file():
             raise FileNotFoundError(f"Segment Anything checkpoint not found: {cfg.sam_checkpoint}")
         _torchvision_shim()

@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from pathlib import Path
+from typing import Annotated, Literal, Protocol, runtime_checkable
 
 import numpy as np
+from pydantic import Field
 
 from shared.config import StrictModel
 
@@ -76,3 +78,37 @@ class Camera(Protocol):
     def capture(self) -> RGBDFrame: ...
 
     def close(self) -> None: ...
+
+
+class RealSenseConfig(StrictModel):
+    """An Intel RealSense L515 through pyrealsense2 (the [hw] extra; 2.54.2.5684 is its last SDK).
+
+    Depth is aligned to colour, so frames have the colour stream's size and intrinsics; intrinsics and the
+    depth scale are read from the device (or recording), never from config. The driver is
+    hardware.camera.realsense.
+    """
+
+    kind: Literal["realsense"] = "realsense"
+    """Which driver: realsense (aligned depth and colour from a device or a .bag recording)."""
+    serial: str | None = None
+    """Serial number of the camera to open; none takes the only one connected."""
+    playback: Path | None = None
+    """Play this .bag recording instead of a live device (replays, offline tests)."""
+    color_width: int = Field(960, gt=0)
+    """Colour stream width; the L515 offers 960x540, 1280x720 and 1920x1080."""
+    color_height: int = Field(540, gt=0)
+    """Colour stream height."""
+    depth_width: int = Field(640, gt=0)
+    """Depth stream width; the L515 offers 320x240, 640x480 and 1024x768."""
+    depth_height: int = Field(480, gt=0)
+    """Depth stream height."""
+    fps: int = Field(30, gt=0, le=60)
+    """Frame rate of both streams."""
+    timeout_s: float = Field(1.0, gt=0)
+    """How long capture() waits for a frame before raising SensorTimeout."""
+    warmup_frames: int = Field(15, ge=0)
+    """Frames dropped after start so auto-exposure settles."""
+
+
+AnyCameraConfig = Annotated[CameraConfig | RealSenseConfig, Field(discriminator="kind")]
+"""Camera config as it appears in a cell config: the discriminator kind picks the model."""

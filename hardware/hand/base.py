@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, Protocol, runtime_checkable
+from typing import Annotated, Literal, Protocol, runtime_checkable
+
+from pydantic import Field, model_validator
 
 from shared.config import StrictModel
 
@@ -38,3 +40,80 @@ class Hand(Protocol):
     def state(self) -> HandState: ...
 
     def close(self) -> None: ...
+
+
+class ValveHandConfig(HandConfig):
+    """Each finger's solenoid valve on a UR digital output (driver hardware.hand.valves).
+
+    settle_s (inherited) is waited after inflating; deflate_s after deflating.
+    """
+
+    kind: Literal["ur_valves"] = "ur_valves"  # type: ignore[assignment]
+    """Which driver: ur_valves (setStandardDigitalOut / setToolDigitalOut through ur_rtde's RTDE IO)."""
+    host: str | None = None
+    """Robot controller address; none shares the arm's RTDE IO connection (the arm must be a ur5)."""
+    bank: Literal["standard", "tool"] = "standard"
+    """standard: control-box digital outputs 0-7; tool: tool-flange outputs 0-1."""
+    index_output: int = Field(ge=0, le=7)
+    """Output number driving the index finger's valve."""
+    thumb_output: int = Field(ge=0, le=7)
+    """Output number driving the thumb's valve."""
+    active_high: bool = True
+    """true: output high energises the valve (inflates); false: output low inflates."""
+    deflate_s: float | None = Field(None, ge=0)
+    """Time for a finger to relax after its valve closes; none uses settle_s."""
+
+    @model_validator(mode="after")
+    def _outputs(self) -> ValveHandConfig:
+        if self.index_output == self.thumb_output:
+            raise ValueError("index_output and thumb_output must differ")
+        if self.bank == "tool" and max(self.index_output, self.thumb_output) > 1:
+            raise ValueError("the tool flange has digital outputs 0 and 1 only")
+        return self
+
+
+class SerialHandConfig(HandConfig):
+    """A microcontroller on a serial line that sets the supply pressure and opens/closes each finger.
+
+    This is the setup of the Flipbot code (pressure setpoints, open/close commands); the command lines are
+    templates so a lab can match its firmware. Driver: hardware.hand.serial_hand.
+    """
+
+    kind: Literal["serial"] = "serial"  # type: ignore[assignment]
+    """Which driver: serial (pyserial, one ASCII command per line, one reply line each)."""
+    port: str
+    """Serial device, e.g. /dev/ttyACM0."""
+    baudrate: int = Field(115200, gt=0)
+    """Line speed."""
+    pressure_kpa: float = Field(60.0, gt=0, le=250)
+    """Inflation pressure setpoint sent at start-up."""
+    deflate_s: float | None = Field(None, ge=0)
+    """Time for a finger to relax after opening; none uses settle_s."""
+    reply_timeout_s: float = Field(0.5, gt=0)
+    """How long to wait for the reply line of each command."""
+    boot_wait_s: float = Field(0.0, ge=0)
+    """Wait after opening the port (many boards reset when the port opens; an Arduino needs ~2 s)."""
+    index_id: str = "1"
+    """Token naming the index finger in commands."""
+    thumb_id: str = "2"
+    """Token naming the thumb in commands."""
+    close_command: str = "C {finger}"
+    """Template that inflates (closes) one finger."""
+    open_command: str = "O {finger}"
+    """Template that deflates (opens) one finger."""
+    pressure_command: str = "P {kpa:.1f}"
+    """Template that sets the pressure setpoint in kPa."""
+    hello_command: str = "V"
+    """Command answered at start-up to prove the right firmware is listening."""
+    ack_prefix: str = "OK"
+    """A reply starting with this acknowledges the command; anything else is an error."""
+
+    @model_validator(mode="after")
+    def _ids(self) -> SerialHandConfig:
+        if self.index_id == self.thumb_id:
+            raise ValueError("index_id and thumb_id must differ")
+        return self
+
+
+AnyHandConfig = Annotated[HandConfig | ValveHandConfig | SerialHandConfig, Field(discriminator="kind")]
+"""Hand config as it appears in a cell config: the discriminator kind picks the model."""

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from typing import Literal, Protocol, runtime_checkable
+from typing import Annotated, Literal, Protocol, runtime_checkable
+
+from pydantic import Field
 
 from shared.config import StrictModel
 
@@ -21,3 +23,16 @@ class Recycler(Protocol):
     def reset(self) -> None: ...
 
     def close(self) -> None: ...
+
+
+class ManualRecyclerConfig(StrictModel):
+    """No mechanism: an operator restacks the layers; reset() asks for it and waits (hardware.recycler.manual)."""
+
+    kind: Literal["manual"] = "manual"
+    """Which driver: manual (log a request to restack, then wait)."""
+    wait_s: float = Field(60.0, ge=0)
+    """Seconds reset() waits for the operator after asking."""
+
+
+AnyRecyclerConfig = Annotated[RecyclerConfig | ManualRecyclerConfig, Field(discriminator="kind")]
+"""Recycler config as it appears in a cell config: the discriminator kind picks the model."""

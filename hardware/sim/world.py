@@ -1,10 +1,10 @@
-"""A first surrogate of the cell: world state plus small pure physics functions that a later task can replace.
+"""The simulated cell's world: one stack on a support plane, the hand's pose and valves, and the hidden state.
 
-Learnability: the grasp outcome depends on hidden state (corner jitter, per-layer friction, the true top
-surface under a noisy depth reading) that the depth crop, the tactile fields and the wrench reveal, so a
-policy that reads its sensors can beat a blind one. Frames are those of hardware.arm.base; the sim's world
-frame is attached to the support plane (tilt changes only the physics). Time is simulated: nothing sleeps
-unless time_scale > 0.
+Every sim device of a cell reads and writes one SimWorld. Frames are those of hardware.arm.base; the world
+frame is attached to the support plane, so tilt changes only the physics (hardware.sim.physics), never the
+camera's view. The stack has its own frame: origin at the top layer's upper-right corner, x towards the
+right edge, y towards the top edge, rotated by the stack's in-plane orientation (yaw). Time is simulated:
+nothing sleeps unless time_scale > 0 (``--realtime``: about 16 s per trial, like the paper's robot).
 """
 
 from __future__ import annotations
@@ -12,9 +12,8 @@ from __future__ import annotations
 import math
 import time
 import zlib
-from dataclasses import dataclass
+from typing import Literal
 
-import cv2
 import numpy as np
 from pydantic import Field, field_validator
 
@@ -22,110 +21,50 @@ from hardware.arm.base import Pose
 from hardware.camera.base import Intrinsics
 from hardware.errors import SensorTimeout, StaleData
 from hardware.scene import SceneInfo
+from hardware.sim import physics as ph
+from hardware.sim.identity import layer_identity
+from hardware.sim.materials import MATERIALS, IdentityKind, Material
+from hardware.sim.render import LayerLook, Renderer, View
+from hardware.sim.stacks import STACKS, Layers, StackSpec, draw_layers
 from shared.config import StrictModel
 
-FINGER_REACH_MM = 5.0
-"""How far an inflated finger bends below its rest position; beyond the 3 mm standoff, so a slip touches."""
-FINGER_WIDTH_MM = 8.0
-"""A contact point further than this beyond the edge touches nothing."""
-FINGER_GAP_M = 0.04
-"""Distance from the index to the thumb fingertip along alpha."""
-TACTILE_SPAN_MM = 20.0
-"""Side of the square fingertip area the 25x25 field samples."""
 LIFT_M = 0.02
 """Rise above the grasp height after which held layers count as lifted off the stack."""
-SENSOR_TO_TIP_H = np.array([-0.02, 0.0, 0.12])
-"""Index fingertip relative to the F/T sensor origin, in H (the sensor sits above, between the fingers)."""
-
-
-@dataclass(frozen=True)
-class Material:
-    """Surrogate constants of one material; windows are half-widths, in mm after the slip."""
-
-    thickness_mm: float
-    finger_friction: float
-    interlayer_friction: float
-    stiffness_n_mm: float
-    depth_noise_mm: float
-    texture_amplitude: float
-    texture_period_mm: float
-    areal_density_g_m2: float
-    slip_mm: float
-    edge_opt_mm: float
-    edge_window_mm: float
-    press_opt_mm: float
-    press_window_mm: float
-    theta_opt_deg: float
-    theta_gain: float
-    adhesion_prob: float
-    color_bgr: tuple[int, int, int]
-    ink_bgr: tuple[int, int, int]
-
-
-MATERIALS: dict[str, Material] = {
-    # Smooth and stiff: slides far on slip, needs more press and a larger move; noisy depth (Table S3, S5).
-    "printer_paper": Material(
-        thickness_mm=0.08,
-        finger_friction=0.35,
-        interlayer_friction=0.25,
-        stiffness_n_mm=0.9,
-        depth_noise_mm=1.5,
-        texture_amplitude=0.08,
-        texture_period_mm=6.0,
-        areal_density_g_m2=80.0,
-        slip_mm=4.0,
-        edge_opt_mm=9.0,
-        edge_window_mm=3.5,
-        press_opt_mm=4.0,
-        press_window_mm=2.6,
-        theta_opt_deg=3.0,
-        theta_gain=0.3,
-        adhesion_prob=0.02,
-        color_bgr=(235, 240, 245),
-        ink_bgr=(30, 30, 30),
-    ),
-    # Rough and soft: grips at once, small moves suffice; quieter depth.
-    "winter_fabric": Material(
-        thickness_mm=0.5,
-        finger_friction=0.8,
-        interlayer_friction=0.6,
-        stiffness_n_mm=0.35,
-        depth_noise_mm=0.6,
-        texture_amplitude=0.5,
-        texture_period_mm=2.5,
-        areal_density_g_m2=300.0,
-        slip_mm=1.5,
-        edge_opt_mm=6.0,
-        edge_window_mm=3.5,
-        press_opt_mm=2.5,
-        press_window_mm=2.8,
-        theta_opt_deg=0.0,
-        theta_gain=0.05,
-        adhesion_prob=0.01,
-        color_bgr=(90, 55, 40),
-        ink_bgr=(220, 220, 220),
-    ),
-}
+GRASP_CLOSE_S = 1.5
+"""Simulated time for both fingers to close on the layer."""
+TURN_S = 3.0
+"""Simulated time to put a lifted layer aside (turn the page) when the fingers open."""
+RECYCLE_S = 20.0
+"""Simulated time of the recycling mechanism."""
+SLIP_DIRECTION_TOL_DEG = 1e-9
 
 
 class SimConfig(StrictModel):
-    """The simulated cell: stack, material, noise and fault injection."""
+    """The simulated cell: object, size, tilt, wear, noise and fault injection."""
 
     seed: int = 0
     """Seed of every random stream of the world (layers, episodes, sensor noise, faults)."""
     material: str = "printer_paper"
-    """Stack material, a key of hardware.sim.world.MATERIALS (printer_paper, winter_fabric)."""
-    stack_layers: int = Field(default=50, ge=1)
-    """Layers in the stack; the recycler restores all of them."""
+    """Object in the cell, a key of hardware.sim.stacks.STACKS (book, printer_paper, winter_fabric, towel, ...)."""
+    size: Literal["small", "medium", "large"] = "medium"
+    """Object size of the size table: A6/A4/A2 paper, 15/30/45 cm towels, XXS/S/L T-shirts."""
+    stack_layers: int | None = Field(default=None, ge=1, le=2000)
+    """Layers in the stack (None: the object's usual count); the recycler restores all of them."""
     tilt_deg: float = Field(default=0.0, ge=0.0, le=60.0)
-    """Workspace inclination; lowers interlayer friction so multi-layer grasps come easier."""
-    corner_jitter_mm: float = Field(default=6.0, ge=0.0)
-    """Std of the corner's offset from its nominal place, redrawn each time a layer goes and on reset."""
-    corner_xy_m: tuple[float, float] = (0.08, 0.06)
-    """Nominal world position of the stack's upper-right corner (+x, +y), metres."""
-    stack_size_mm: tuple[float, float] = (210.0, 297.0)
-    """Stack extent along world x and y, mm (A4)."""
-    camera_height_m: float = 0.40
+    """Workspace inclination (0, 30, 60 or anything between): loosens the layers."""
+    wear: float = Field(default=0.6, ge=0.0, le=1.0)
+    """How worn the stack starts: fraction of each fabric layer's maximal compression already reached."""
+    corner_jitter_mm: float = Field(default=3.0, ge=0.0, le=20.0)
+    """Std of the stack's displacement from its nominal place after every grasp and reset."""
+    yaw_jitter_deg: float = Field(default=1.0, ge=0.0, le=10.0)
+    """Std of the stack's in-plane rotation after every grasp and reset."""
+    stack_yaw_deg: float = Field(default=0.0, ge=-30.0, le=30.0)
+    """Nominal in-plane orientation of the stack, degrees counter-clockwise."""
+    corner_xy_m: tuple[float, float] = (0.10, 0.14)
+    """Nominal world position of the stack's upper-right corner, metres (in view of the camera)."""
+    stack_size_mm: tuple[float, float] | None = None
+    """Override the object's size (width, height), mm."""
+    camera_height_m: float = Field(default=0.40, gt=0.1, le=2.0)
     """Height of the downward-looking camera above the plane origin."""
     camera_timeout_prob: float = Field(default=0.0, ge=0.0, le=1.0)
     """Probability that a capture raises SensorTimeout."""
@@ -136,171 +75,14 @@ class SimConfig(StrictModel):
     tactile_stall_prob: float = Field(default=0.0, ge=0.0, le=1.0)
     """Probability that a tactile read finds the sensor stalled (raises StaleData)."""
     time_scale: float = Field(default=0.0, ge=0.0)
-    """Real seconds slept per simulated second; 0 runs as fast as possible (tests, training), 1 for demos."""
+    """Real seconds slept per simulated second; 0 runs as fast as possible (tests, training), 1 is real time."""
 
     @field_validator("material")
     @classmethod
     def _known(cls, v: str) -> str:
-        if v not in MATERIALS:
-            raise ValueError(f"unknown material {v!r}; known: {', '.join(MATERIALS)}")
+        if v not in STACKS:
+            raise ValueError(f"unknown object {v!r}; known: {', '.join(STACKS)}")
         return v
-
-
-@dataclass(frozen=True)
-class Layer:
-    """One layer's own variation: no two layers are identical."""
-
-    thickness_mm: float
-    finger_friction: float
-    interlayer_friction: float
-    stuck: bool
-    texture_phase: float
-    texture_dir: float
-
-
-# ---------------------------------------------------------------- pure physics
-
-
-def sigmoid(x: float) -> float:
-    return 1.0 / (1.0 + math.exp(-max(-60.0, min(60.0, x))))
-
-
-def draw_layers(mat: Material, n: int, rng: np.random.Generator) -> list[Layer]:
-    """Per-layer thickness and friction scatter, adhesion (stuck pages) and texture phase."""
-    g = rng.standard_normal((n, 3)).clip(-2.5, 2.5)
-    return [
-        Layer(
-            thickness_mm=mat.thickness_mm * (1.0 + 0.1 * g[i, 0]),
-            finger_friction=mat.finger_friction * (1.0 + 0.12 * g[i, 1]),
-            interlayer_friction=mat.interlayer_friction * (1.0 + 0.15 * g[i, 2]),
-            stuck=bool(rng.random() < mat.adhesion_prob),
-            texture_phase=float(rng.uniform(0.0, 2 * math.pi)),
-            texture_dir=float(rng.uniform(0.0, math.pi)),
-        )
-        for i in range(n)
-    ]
-
-
-def edge_distance_mm(point_xy: np.ndarray, alpha_xy: np.ndarray, rect: tuple[float, ...]) -> float | None:
-    """Signed distance along alpha from a point to where the ray leaves the rectangle (x0, y0, x1, y1).
-
-    Positive: the point is on the layer and the edge lies ahead; negative: the point already overhangs it.
-    None: the ray misses the rectangle or the rectangle lies ahead of the point (off the far side).
-    """
-    x0, y0, x1, y1 = rect
-    t_lo, t_hi = -math.inf, math.inf
-    for p, d, lo, hi in ((point_xy[0], alpha_xy[0], x0, x1), (point_xy[1], alpha_xy[1], y0, y1)):
-        if abs(d) < 1e-12:
-            if not lo <= p <= hi:
-                return None
-            continue
-        ta, tb = (lo - p) / d, (hi - p) / d
-        t_lo, t_hi = max(t_lo, min(ta, tb)), min(t_hi, max(ta, tb))
-    if t_lo > t_hi or t_lo > 0.0:
-        return None
-    return float(t_hi * 1000.0)
-
-
-def slip_offset_mm(mat: Material, layer: Layer) -> float:
-    """How far the inflating index fingertip slides along alpha: further on smoother layers."""
-    return mat.slip_mm * mat.finger_friction / layer.finger_friction
-
-
-def theta_widen(mat: Material, theta_deg: float) -> float:
-    """Tilting the hand near the material's best angle widens both windows (mostly for stiff paper)."""
-    return 1.0 + mat.theta_gain * math.exp(-(((theta_deg - mat.theta_opt_deg) / 3.0) ** 2))
-
-
-def edge_window_mm(mat: Material, theta_deg: float) -> tuple[float, float]:
-    """Edge distances (after the slip) at which one layer buckles: further -> 0 layers, closer -> several."""
-    w = mat.edge_window_mm * theta_widen(mat, theta_deg)
-    return mat.edge_opt_mm - w, mat.edge_opt_mm + w
-
-
-def press_window_mm(mat: Material, layer: Layer, tilt_deg: float, theta_deg: float) -> tuple[float, float]:
-    """Press depths giving friction for one layer: lighter -> 0, harder drags the next layer along."""
-    s = math.sin(math.radians(tilt_deg))
-    opt = mat.press_opt_mm * (mat.finger_friction / layer.finger_friction) + 1.0 * s
-    w = mat.press_window_mm * theta_widen(mat, theta_deg)
-    hi_w = w * (mat.interlayer_friction / layer.interlayer_friction) * (1.0 - 0.4 * s)
-    return opt - w, opt + hi_w
-
-
-def grasp_outcome(
-    edge_mm: float | None,
-    press_mm: float,
-    theta_deg: float,
-    mat: Material,
-    layer: Layer,
-    tilt_deg: float,
-    remaining: int,
-    u: np.ndarray,
-) -> int:
-    """Layers held when both fingers close, from the contact geometry and three uniforms u in [0, 1)."""
-    if remaining <= 0 or edge_mm is None or edge_mm < -FINGER_WIDTH_MM or press_mm <= 0.0:
-        return 0
-    soft = 0.3
-    e_lo, e_hi = edge_window_mm(mat, theta_deg)
-    p_lo, p_hi = press_window_mm(mat, layer, tilt_deg, theta_deg)
-    p_zero = 1.0 - (1.0 - sigmoid((edge_mm - e_hi) / soft)) * (1.0 - sigmoid((p_lo - press_mm) / soft))
-    if u[0] < p_zero:
-        return 0
-    p_multi = 1.0 - (1.0 - sigmoid((e_lo - edge_mm) / soft)) * (1.0 - sigmoid((press_mm - p_hi) / soft))
-    if layer.stuck or u[1] < p_multi:
-        return min(remaining, 2 + int(u[2] * 2))
-    return 1
-
-
-def tactile_field(
-    contact_xy: np.ndarray,
-    pose: Pose,
-    rect: tuple[float, ...],
-    press_mm: float,
-    mat: Material,
-    layer: Layer,
-    noise: np.ndarray,
-) -> np.ndarray:
-    """Deformation field of a finger pressed press_mm onto the top layer; cells over no layer stay empty.
-
-    Normal (gamma) load follows a contact patch modulated by the material's texture; alpha shear is the
-    friction drag of the slip (magnitude ~ finger friction), beta shear the texture's sideways pull.
-    """
-    a = np.linspace(-TACTILE_SPAN_MM / 2, TACTILE_SPAN_MM / 2, 25)[:, None]
-    b = np.linspace(-TACTILE_SPAN_MM / 2, TACTILE_SPAN_MM / 2, 25)[None, :]
-    al, be = pose.alpha()[:2], pose.beta()[:2]
-    wx = contact_xy[0] + (a * al[0] + b * be[0]) / 1000.0
-    wy = contact_xy[1] + (a * al[1] + b * be[1]) / 1000.0
-    x0, y0, x1, y1 = rect
-    on = (wx >= x0) & (wx <= x1) & (wy >= y0) & (wy <= y1)
-    field = noise.astype(np.float32, copy=True)
-    if press_mm <= 0.0:
-        return field
-    phase = 2 * math.pi * (a * math.cos(layer.texture_dir) + b * math.sin(layer.texture_dir))
-    phase = phase / mat.texture_period_mm + layer.texture_phase
-    patch = np.exp(-(a**2 + b**2) / (2 * 5.0**2)) * on
-    gamma = 0.2 * min(press_mm, 6.0) * patch * (1.0 + mat.texture_amplitude * np.sin(phase))
-    field[..., 0] += -1.5 * layer.finger_friction * gamma
-    field[..., 1] += 0.5 * mat.texture_amplitude * gamma * np.cos(phase)
-    field[..., 2] += gamma
-    return field
-
-
-def contact_force_h(press_mm: float, on_frac: float, mat: Material, layer: Layer) -> np.ndarray:
-    """Force the inflated index exerts on the layer, in H: pressing gives +f_gamma, the slip drag -f_alpha."""
-    if press_mm <= 0.0:
-        return np.zeros(3)
-    fg = mat.stiffness_n_mm * press_mm * on_frac
-    return np.array(
-        [-layer.finger_friction * fg, 0.3 * mat.texture_amplitude * fg * math.sin(layer.texture_phase), fg]
-    )
-
-
-def wrench_from_force(force_h: np.ndarray) -> np.ndarray:
-    """(f, m) at the sensor for a force acting at the index fingertip."""
-    return np.concatenate([force_h, np.cross(SENSOR_TO_TIP_H, force_h)])
-
-
-# ---------------------------------------------------------------- the world
 
 
 class SimWorld:
@@ -308,16 +90,18 @@ class SimWorld:
 
     def __init__(self, cfg: SimConfig, stack_id: str, intrinsics: Intrinsics, home: Pose) -> None:
         self.cfg = cfg
-        self.mat = MATERIALS[cfg.material]
+        self.spec: StackSpec = STACKS[cfg.material]
+        self.size_mm: tuple[float, float] = cfg.stack_size_mm or self.spec.sizes_mm[cfg.size]
         self.stack_id = stack_id
         self.intrinsics = intrinsics
         ss = np.random.SeedSequence([cfg.seed, zlib.crc32(stack_id.encode())])
-        r_layers, r_episode, r_noise, r_fault = (np.random.default_rng(s) for s in ss.spawn(4))
+        r_layers, r_episode, r_noise, r_fault, r_render = (np.random.default_rng(s) for s in ss.spawn(5))
         self.rng_episode, self.rng_noise, self.rng_fault = r_episode, r_noise, r_fault
-        self.layers = draw_layers(self.mat, cfg.stack_layers, r_layers)
-        self._heights_mm = np.concatenate(
-            [np.cumsum([x.thickness_mm for x in self.layers][::-1])[::-1], [0.0]]
-        )
+        self.n_layers = cfg.stack_layers or self.spec.layers
+        self.layers: Layers = draw_layers(self.spec, self.n_layers, r_layers, cfg.wear)
+        self._texture_seed = int(r_layers.integers(0, 2**31))
+        self._recompute_heights()
+        self.renderer = Renderer(intrinsics, cfg.camera_height_m, r_render)
         self.layer_index = 0
         self.t = 0.0
         self.pose = home
@@ -325,15 +109,20 @@ class SimWorld:
         self.thumb_inflated = False
         self.held = 0
         self.grasp_z = 0.0
+        self.grasp_force_n = 0.0
         self.arm_stopped = False
         self.ft_bias = np.zeros(6)
-        self.corner_xy = np.zeros(2)
+        self.corner_xy = np.array(cfg.corner_xy_m, dtype=np.float64)
+        self.yaw_deg = cfg.stack_yaw_deg
+        self.loosening = 0.5
+        self.grasps = 0
+        self._contact_key: tuple[object, ...] | None = None
+        self._contact: dict[str, object] = {}
         self._new_episode()
-        self._bg_color, self._bg_depth = self._background()
 
-    # -- bookkeeping
+    # ------------------------------------------------------------ bookkeeping
     def advance(self, dt: float) -> None:
-        """Advance simulated time; sleep only when a demo asks for real time."""
+        """Advance simulated time; sleep only when real time is asked for."""
         self.t += dt
         if self.cfg.time_scale > 0.0:
             time.sleep(dt * self.cfg.time_scale)
@@ -342,27 +131,76 @@ class SimWorld:
         return prob > 0.0 and bool(self.rng_fault.random() < prob)
 
     def _new_episode(self) -> None:
-        """Redraw where the stack's corner lies, so that each trial differs."""
-        jit = self.rng_episode.standard_normal(2) * self.cfg.corner_jitter_mm / 1000.0
+        """The stack is nudged by every grasp and reset, and gravity fluffs its layers anew."""
+        r = self.rng_episode
+        jit = r.standard_normal(2) * self.cfg.corner_jitter_mm / 1000.0
         self.corner_xy = np.array(self.cfg.corner_xy_m) + jit
+        self.yaw_deg = self.cfg.stack_yaw_deg + float(r.standard_normal()) * self.cfg.yaw_jitter_deg
+        self.loosening = float(r.random())
+        self._contact_key = None
+
+    def _recompute_heights(self) -> None:
+        t = self.layers.thickness_mm()
+        self._heights_mm = np.concatenate([np.cumsum(t[::-1])[::-1], [0.0]])
+        t0 = self.layers.thickness0_mm
+        self._pre_mm = np.concatenate([np.cumsum(t0[::-1])[::-1], [0.0]])
+        comp = np.array([m.compressibility for m in self.layers.material])
+        cmax = np.array([max(m.compress_max, 1e-9) for m in self.layers.material])
+        per = t * comp * (1.0 - 0.6 * self.layers.compression / cmax)
+        self._compliance = np.concatenate([np.cumsum(per[::-1])[::-1], [0.0]]) + ph.SUPPORT_COMPLIANCE_MM_N
+
+    @property
+    def stack_layers(self) -> int:
+        return self.n_layers
 
     @property
     def remaining(self) -> int:
-        return self.cfg.stack_layers - self.layer_index
+        return self.n_layers - self.layer_index
 
     @property
-    def top_layer(self) -> Layer:
-        return self.layers[min(self.layer_index, len(self.layers) - 1)]
+    def mat(self) -> Material:
+        """Material of the current top layer."""
+        return self.layers.material[min(self.layer_index, self.n_layers - 1)]
 
     def top_mm(self) -> float:
-        """Height of the top surface above the plane, mm."""
+        """Height of the top surface above the plane (away from the curled corner), mm."""
         return float(self._heights_mm[self.layer_index])
 
+    def pre_measured_mm(self) -> float:
+        """The top's height as a profile measured on the fresh stack predicts it (blind to compression)."""
+        return float(self._pre_mm[self.layer_index])
+
+    def compliance_mm_n(self) -> float:
+        return float(self._compliance[self.layer_index])
+
+    # ------------------------------------------------------------ geometry
+    def _rot(self) -> tuple[float, float]:
+        a = math.radians(self.yaw_deg)
+        return math.cos(a), math.sin(a)
+
+    def top_corner_xy(self, index: int | None = None) -> np.ndarray:
+        """World position (m) of the upper-right corner of layer ``index`` (default: the top layer)."""
+        k = self.layer_index if index is None else index
+        k = min(k, self.n_layers - 1)
+        c, s = self._rot()
+        ox, oy = self.layers.offset_mm[k] / 1000.0
+        return self.corner_xy + np.array([c * ox - s * oy, s * ox + c * oy])
+
+    def to_stack_mm(self, xy_w: np.ndarray) -> np.ndarray:
+        """World xy (m, shape (..., 2)) -> the top layer's frame, mm."""
+        c, s = self._rot()
+        d = (np.asarray(xy_w, dtype=np.float64) - self.top_corner_xy()) * 1000.0
+        return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+
+    def stack_to_world(self, xs_mm: float, ys_mm: float) -> np.ndarray:
+        c, s = self._rot()
+        return self.top_corner_xy() + np.array([c * xs_mm - s * ys_mm, s * xs_mm + c * ys_mm]) / 1000.0
+
     def rect(self) -> tuple[float, float, float, float]:
-        """Stack footprint (x0, y0, x1, y1), metres; the corner is (x1, y1)."""
-        sx, sy = (s / 1000.0 for s in self.cfg.stack_size_mm)
-        cx, cy = self.corner_xy
-        return float(cx - sx), float(cy - sy), float(cx), float(cy)
+        """Axis-aligned world bounding box (x0, y0, x1, y1) of the top layer, metres; its corner is near (x1, y1)."""
+        w, h = self.size_mm
+        pts = np.array([self.stack_to_world(x, y) for x, y in ((0, 0), (-w, 0), (-w, -h), (0, -h))])
+        return float(pts[:, 0].min()), float(pts[:, 1].min()), float(pts[:, 0].max()), float(pts[:, 1].max())
 
     def hand_eye(self) -> np.ndarray:
         """Camera -> world transform of the downward camera: x_cam = +x_w, y_cam = -y_w, z_cam = -z_w."""
@@ -371,39 +209,110 @@ class SimWorld:
         t[:3, 3] = [0.0, 0.0, self.cfg.camera_height_m]
         return t
 
+    def project_world(self, p_w: np.ndarray) -> tuple[float, float]:
+        he = self.hand_eye()
+        p_c = he[:3, :3].T @ (np.asarray(p_w, dtype=np.float64) - he[:3, 3])
+        return self.intrinsics.project(p_c)
+
+    def edge_distances_mm(
+        self, xy_w: np.ndarray, yaw_deg: float
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For contact points (world m, (..., 2)): distance along alpha to the edge ahead, to the side edge, on-stack."""
+        p = self.to_stack_mm(xy_w)
+        w, h = self.size_mm
+        rel = math.radians(yaw_deg - self.yaw_deg)
+        da = np.array([math.cos(rel), math.sin(rel)])
+        db = np.array([math.sin(rel), -math.cos(rel)])
+        ahead, hit = _ray_exit(p, da, w, h)
+        s1, h1 = _ray_exit(p, db, w, h)
+        s2, h2 = _ray_exit(p, -db, w, h)
+        side = np.minimum(np.where(h1, s1, -np.inf), np.where(h2, s2, -np.inf))
+        return ahead, side, hit & np.isfinite(side)
+
+    def surface_mm_at(self, xy_w: np.ndarray) -> np.ndarray:
+        """Height of the top surface at world points, including the curl of the top layer's corner."""
+        p = self.to_stack_mm(xy_w)
+        r = np.hypot(p[..., 0], p[..., 1])
+        curl = self.layers.curl_mm[min(self.layer_index, self.n_layers - 1)]
+        return self.top_mm() + curl * np.exp(-r / 25.0)
+
+    # ------------------------------------------------------------ scene source
+    def layer_kind(self, index: int) -> IdentityKind:
+        return self.layers.material[min(index, self.n_layers - 1)].identity
+
+    def layer_sequence(self) -> list[str]:
+        """The identities of the stack's layers from the top of the full stack: what a lab registers."""
+        return [layer_identity(self.stack_id, self.layer_kind(i), i) for i in range(self.n_layers)]
+
     def scene(self) -> SceneInfo:
         return SceneInfo(
-            self.stack_id, self.cfg.material, self.cfg.tilt_deg, self.layer_index, self.cfg.stack_layers
+            self.stack_id,
+            self.cfg.material,
+            self.cfg.tilt_deg,
+            self.layer_index,
+            self.n_layers,
+            identity_kind=self.layer_kind(self.layer_index),
         )
 
     def reported_layers(self) -> int | None:
         return self.held
 
     def reset_stack(self) -> None:
-        """Recycler: all layers back, hand empty."""
+        """Recycler: all layers back, hand empty; compressed fabric recovers a little."""
         self.layer_index = 0
         self.held = 0
+        self.layers.compression *= 0.9
+        self._recompute_heights()
         self._new_episode()
-        self.advance(5.0)
+        self.advance(RECYCLE_S)
 
-    # -- contact geometry
-    def press_mm(self, pose: Pose, inflated: bool) -> float:
-        """How far the index (bent by its reach when inflated) pushes below the top surface, mm."""
-        return self.top_mm() - pose.z * 1000.0 + (FINGER_REACH_MM if inflated else 0.0)
+    # ------------------------------------------------------------ hidden state
+    def top_state(self) -> ph.TopState:
+        k = min(self.layer_index, self.n_layers - 1)
+        L = self.layers
+        nxt = float(L.under_friction[k + 1]) if k + 1 < self.n_layers else 10.0
+        return ph.TopState(
+            mat=L.material[k],
+            finger_friction=float(L.finger_friction[k]),
+            under_friction=float(L.under_friction[k]),
+            next_friction=nxt,
+            stuck=bool(L.stuck[k]),
+            bending_n_mm=L.material[k].bending_n_mm * float(L.bend_mult[k]),
+            compliance_mm_n=self.compliance_mm_n(),
+            tilt_deg=self.cfg.tilt_deg,
+            loosening=self.loosening,
+            remaining=self.remaining,
+        )
 
-    def index_contact_xy(self, pose: Pose) -> np.ndarray:
-        """Where the inflated index fingertip ends up after slipping along alpha."""
-        return pose.xyz[:2] + pose.alpha()[:2] * slip_offset_mm(self.mat, self.top_layer) / 1000.0
+    def grasp_geometry(
+        self, pose: Pose, dx_mm: np.ndarray | float = 0.0, dz_mm: np.ndarray | float = 0.0,
+        dtheta_deg: np.ndarray | float = 0.0, slide_extra_mm: float = 0.0,
+    ) -> ph.GraspGeometry:
+        """Where the index would land if the hand at ``pose`` moved by (dx, dz, dtheta) in H and closed."""
+        st = self.top_state()
+        dx = np.asarray(dx_mm, dtype=np.float64)
+        dz = np.asarray(dz_mm, dtype=np.float64)
+        theta = pose.theta_deg + np.asarray(dtheta_deg, dtype=np.float64)
+        dx, dz, theta = np.broadcast_arrays(dx, dz, theta)
+        al = pose.alpha()[:2]
+        hand_xy = pose.xyz[:2] + al * dx[..., None] / 1000.0
+        tip_z_mm = pose.z * 1000.0 - dz
+        gap0 = tip_z_mm - self.surface_mm_at(hand_xy)
+        pen0 = ph.REACH_MM + ph.THETA_LEVER_MM * np.sin(np.radians(theta)) - gap0
+        _, defl = ph.contact_force(pen0, st.compliance_mm_n)
+        slide = ph.slide_mm(st.mat, st.finger_friction, defl, st.tilt_deg) + slide_extra_mm
+        contact = hand_xy + al * slide[..., None] / 1000.0
+        edge, side, on = self.edge_distances_mm(contact, pose.yaw_deg)
+        gap = tip_z_mm - self.surface_mm_at(contact)
+        return ph.GraspGeometry(edge, side, gap, theta, on & (self.remaining > 0))
 
-    def _contact_edge_mm(self, pose: Pose) -> float | None:
-        return edge_distance_mm(self.index_contact_xy(pose), pose.alpha()[:2], self.rect())
-
-    # -- actuation
+    # ------------------------------------------------------------ actuation
     def set_pose(self, pose: Pose) -> None:
         d = float(np.linalg.norm(pose.xyz - self.pose.xyz))
         self.pose = pose
         self.arm_stopped = False
-        self.advance(0.2 + d / 0.1)
+        self._contact_key = None
+        self.advance(0.3 + d / 0.1)
 
     def set_fingers(self, index: bool, thumb: bool, settle_s: float = 1.0) -> None:
         """Valve change; closing both fingers grasps, opening one afterwards releases what is held.
@@ -413,59 +322,121 @@ class SimWorld:
         was_both = self.index_inflated and self.thumb_inflated
         if was_both and not (index and thumb):
             if self.lifted():
-                self.layer_index = min(self.cfg.stack_layers, self.layer_index + self.held)
+                self.layer_index = min(self.n_layers, self.layer_index + self.held)
+                self.advance(TURN_S)
             self.held = 0
+            self.grasp_force_n = 0.0
             self._new_episode()  # a grasp attempt always nudges the stack, so every trial differs
         self.index_inflated, self.thumb_inflated = index, thumb
+        self._contact_key = None
         if index and thumb and not was_both:
-            self.held = grasp_outcome(
-                self._contact_edge_mm(self.pose),
-                self.press_mm(self.pose, True),
-                self.pose.theta_deg,
-                self.mat,
-                self.top_layer,
-                self.cfg.tilt_deg,
-                self.remaining,
-                self.rng_episode.random(3),
-            )
-            self.grasp_z = self.pose.z
+            self._grasp()
+            self.advance(GRASP_CLOSE_S - settle_s)
         self.advance(settle_s)
+
+    def _grasp(self) -> None:
+        self.grasps += 1
+        if self.remaining <= 0:
+            self.held = 0
+            return
+        st = self.top_state()
+        jitter = float(self.rng_episode.standard_normal()) * ph.SLIDE_JITTER_MM
+        geo = self.grasp_geometry(self.pose, slide_extra_mm=jitter)
+        odds = ph.grasp_odds(st, geo)
+        self.held = ph.sample_outcome(odds, self.remaining, self.rng_episode.random(3))
+        self.grasp_force_n = float(odds.force_n)
+        self.grasp_z = self.pose.z
+        self._compress(self.grasp_force_n)
+
+    def _compress(self, force_n: float) -> None:
+        """Repeated grasps flatten fabric: the top layer most, the one below half as much."""
+        L = self.layers
+        for k, share in ((self.layer_index, 1.0), (self.layer_index + 1, 0.5)):
+            if k < self.n_layers:
+                m = L.material[k]
+                gain = min(1.0, m.compress_rate * force_n * share)
+                L.compression[k] += gain * (m.compress_max - L.compression[k])
+        self._recompute_heights()
 
     def lifted(self) -> bool:
         return self.held > 0 and self.pose.z > self.grasp_z + LIFT_M
 
-    # -- sensing
+    # ------------------------------------------------------------ the slip contact
+    def index_contact(self) -> dict[str, object]:
+        """The inflated index on the top layer at the current pose (memoised until pose or valves change)."""
+        key = (self.pose, self.index_inflated, self.thumb_inflated, self.layer_index)
+        if key == self._contact_key:
+            return self._contact
+        st = self.top_state()
+        pose = self.pose
+        geo = self.grasp_geometry(pose)
+        pen = ph.REACH_MM + ph.THETA_LEVER_MM * math.sin(math.radians(pose.theta_deg)) - float(geo.gap_mm)
+        touching = bool(geo.on_stack) and pen > 0.0 and float(geo.edge_mm) > -ph.PAD_ALPHA_MM / 2
+        force, defl = ph.contact_force(pen, st.compliance_mm_n) if touching else (np.zeros(()), np.zeros(()))
+        force_n, defl_mm = float(force), float(defl)
+        r_lift = float(ph.lift_resistance(st, geo.edge_mm, geo.side_mm, geo.theta_deg))
+        mu, slid = ph.drag_friction(st, force_n, r_lift)
+        k = min(self.layer_index, self.n_layers - 1)
+        self._contact = {
+            "state": st,
+            "force": force_n,
+            "deflection": defl_mm,
+            "mu": mu,
+            "slid": slid,
+            "edge": float(geo.edge_mm),
+            "pose": pose,
+            "phase": float(self.layers.texture_phase[k]),
+            "dir": float(self.layers.texture_dir[k]) - math.radians(pose.yaw_deg - self.yaw_deg),
+        }
+        self._contact_key = key
+        return self._contact
+
+    def _on_layer_mask(self, pose: Pose, edge_mm: float) -> np.ndarray:
+        """Tactile cells that lie over the top layer (cells past the edge ahead see nothing)."""
+        return (ph.GRID_A <= edge_mm).astype(np.float64)
+
+    # ------------------------------------------------------------ sensing
     def tactile(self, finger: str) -> np.ndarray:
-        noise = self.rng_noise.standard_normal((25, 25, 3)).astype(np.float32) * 0.005
+        noise = self.rng_noise.standard_normal((25, 25, 3)).astype(np.float32) * np.float32(0.005)
         if self.held and self.index_inflated and self.thumb_inflated:
             noise[..., 2] += 0.3  # a pinched layer loads the whole pad
             return noise
-        if finger != "index" or not self.index_inflated or self.remaining <= 0:
+        if finger != "index" or not self.index_inflated or self.thumb_inflated or self.remaining <= 0:
             return noise
-        return tactile_field(
-            self.index_contact_xy(self.pose),
-            self.pose,
-            self.rect(),
-            self.press_mm(self.pose, True),
-            self.mat,
-            self.top_layer,
+        c = self.index_contact()
+        if c["force"] == 0.0:  # type: ignore[comparison-overlap]
+            return noise
+        on = self._on_layer_mask(self.pose, float(c["edge"]))  # type: ignore[arg-type]
+        return ph.tactile_field(
+            c["state"],  # type: ignore[arg-type]
+            float(c["force"]),  # type: ignore[arg-type]
+            float(c["deflection"]),  # type: ignore[arg-type]
+            on,
+            float(c["phase"]),  # type: ignore[arg-type]
+            float(c["dir"]),  # type: ignore[arg-type]
+            bool(c["slid"]),
+            float(c["mu"]),  # type: ignore[arg-type]
             noise,
         )
 
     def _wrench_clean(self) -> np.ndarray:
         f = np.zeros(3)
-        if self.remaining > 0 and not self.lifted():
-            if self.index_inflated:
-                edge = self._contact_edge_mm(self.pose)
-                on = 0.0 if edge is None else float(np.clip(0.5 + edge / FINGER_WIDTH_MM, 0.0, 1.0))
-                f += contact_force_h(self.press_mm(self.pose, True), on, self.mat, self.top_layer)
-            rigid = self.press_mm(self.pose, False)
-            if rigid > 0.0 and self._contact_edge_mm(self.pose) is not None:
-                f[2] += 5.0 * rigid
         if self.lifted():
-            area = self.cfg.stack_size_mm[0] * self.cfg.stack_size_mm[1] / 1e6
+            area = self.size_mm[0] * self.size_mm[1] / 1e6
             f[2] -= self.held * area * self.mat.areal_density_g_m2 / 1000.0 * 9.81
-        return wrench_from_force(f)
+        elif self.index_inflated and self.thumb_inflated:
+            f[2] += self.grasp_force_n
+        elif self.index_inflated and self.remaining > 0:
+            c = self.index_contact()
+            f += ph.slip_force_h(c["state"], float(c["force"]), float(c["mu"]), float(c["phase"]), True)  # type: ignore[arg-type]
+        elif self.remaining > 0:  # a deflated finger pushed into the stack is soft too
+            gap = self.pose.z * 1000.0 - float(self.surface_mm_at(self.pose.xyz[:2]))
+            _, _, on = self.edge_distances_mm(self.pose.xyz[:2], self.pose.yaw_deg)
+            if gap < 0.0 and bool(on):
+                force, _ = ph.contact_force(-gap, self.compliance_mm_n())
+                f[2] += float(force)
+        w = ph.wrench_from_force(f)
+        return w + ph.inflation_torque(self.cfg.tilt_deg, int(self.index_inflated) + int(self.thumb_inflated))
 
     def wrench(self) -> np.ndarray:
         noise = self.rng_noise.standard_normal(6) * np.array([0.02, 0.02, 0.02, 0.001, 0.001, 0.001])
@@ -474,62 +445,78 @@ class SimWorld:
     def zero_ft(self) -> None:
         self.ft_bias = self._wrench_clean()
 
-    def _background(self) -> tuple[np.ndarray, np.ndarray]:
-        intr = self.intrinsics
-        rng = np.random.default_rng(self.cfg.seed)
-        tex = rng.integers(-8, 9, size=(intr.height, intr.width, 1))
-        color = np.clip(np.array([70, 75, 80]) + tex, 0, 255).astype(np.uint8)
-        depth = np.full((intr.height, intr.width), self.cfg.camera_height_m, dtype=np.float32)
-        return color, depth
+    # ------------------------------------------------------------ camera
+    def _look(self, index: int) -> LayerLook:
+        L = self.layers
+        return LayerLook(
+            index=index,
+            material=L.material[index],
+            color_bgr=tuple(int(c) for c in L.color_bgr[index]),  # type: ignore[arg-type]
+            identity=layer_identity(self.stack_id, L.material[index].identity, index),
+            kind=L.material[index].identity,
+            size_mm=self.size_mm,
+            texture_seed=self._texture_seed + index,
+        )
 
-    def project_world(self, p_w: np.ndarray) -> tuple[float, float]:
-        he = self.hand_eye()
-        p_c = he[:3, :3].T @ (np.asarray(p_w, dtype=np.float64) - he[:3, 3])
-        return self.intrinsics.project(p_c)
+    def view(self) -> View:
+        """What the camera sees now: the visible top layer, and a held layer and the hand after a grasp."""
+        lifted = self.lifted()
+        shown = self.layer_index + (self.held if lifted else 0)
+        top = self._look(shown) if shown < self.n_layers else None
+        held = self._look(self.layer_index) if lifted else None
+        grasping = self.index_inflated and self.thumb_inflated
+        k = min(shown, self.n_layers - 1)
+        corner = self.top_corner_xy(k)
+        return View(
+            corner_xy_m=corner,
+            yaw_deg=self.yaw_deg,
+            top_mm=float(self._heights_mm[min(shown, self.n_layers)]),
+            curl_mm=float(self.layers.curl_mm[k]),
+            top=top,
+            held=held,
+            hand_xy_m=self.pose.xyz[:2].copy() if grasping else None,
+            hand_yaw_deg=self.pose.yaw_deg,
+            hand_z_m=self.pose.z,
+        )
 
     def render(self) -> tuple[np.ndarray, np.ndarray]:
-        """Colour and depth from the downward camera: stack polygon, page number, material depth noise."""
-        intr = self.intrinsics
-        color = self._bg_color.copy()
-        mask = np.zeros((intr.height, intr.width), dtype=np.uint8)
-        shown = self.layer_index + (self.held if self.lifted() else 0)
-        top_m = float(self._heights_mm[min(shown, self.cfg.stack_layers)]) / 1000.0
-        if shown < self.cfg.stack_layers:
-            x0, y0, x1, y1 = self.rect()
-            pts = [
-                self.project_world(np.array([x, y, top_m]))
-                for x, y in ((x0, y0), (x1, y0), (x1, y1), (x0, y1))
-            ]
-            poly = [np.round(np.array(pts) * 16).astype(np.int32).reshape(-1, 2)]
-            cv2.fillPoly(mask, poly, 1, lineType=cv2.LINE_8, shift=4)
-            cv2.fillPoly(color, poly, self.mat.color_bgr, lineType=cv2.LINE_8, shift=4)
-            uc, vc = pts[2]
-            org = (int(uc) - 80, int(vc) + 40)
-            cv2.putText(color, str(shown + 1), org, cv2.FONT_HERSHEY_SIMPLEX, 0.9, self.mat.ink_bgr, 2)
-        std = np.where(mask > 0, np.float32(self.mat.depth_noise_mm / 1000.0), np.float32(0.001))
-        noise = self.rng_noise.standard_normal((intr.height, intr.width), dtype=np.float32)
-        depth = self._bg_depth - mask.astype(np.float32) * np.float32(top_m) + noise * std
-        return color, depth.astype(np.float32)
+        """Colour (BGR) and depth of the full frame."""
+        v = self.view()
+        return self.renderer.color(v), self.renderer.depth(v)
 
-    # -- oracle
-    def oracle_action(self, slip_pose: Pose | None = None) -> tuple[float, float, float]:
-        """Best (dx_mm, dz_mm, dtheta_deg) from hidden state, relative to a hand at slip_pose (default: now).
+    def render_depth_window(self, u0: int, v0: int, width: int, height: int) -> np.ndarray:
+        """Depth of a pixel window only, with a fresh frame's noise (the fast mode's camera)."""
+        return self.renderer.depth(self.view(), (u0, v0, width, height))
 
-        It centres the index contact in the edge window and the press in the press window for the current
-        top layer and corner; a benchmark's upper bound, never available to a policy.
+    # ------------------------------------------------------------ oracle
+    def oracle_choice(self, slip_pose: Pose | None = None) -> tuple[int, np.ndarray, float]:
+        """Best grid action from the hidden state: (selection, (dx, dz, dtheta), success probability).
+
+        Scores every action of both granularities (shared.spaces) for a hand at slip_pose (default: now);
+        prefers the fine space unless the coarse one is clearly better. A benchmark's upper bound.
         """
-        pose = self.pose if slip_pose is None else slip_pose
-        theta = self.mat.theta_opt_deg
-        e_lo, e_hi = edge_window_mm(self.mat, theta)
-        p_lo, p_hi = press_window_mm(self.mat, self.top_layer, self.cfg.tilt_deg, theta)
-        edge = self._contact_edge_mm(pose)
-        if edge is None:  # contact off the stack: aim from the fingertip itself
-            edge = edge_distance_mm(pose.xyz[:2], pose.alpha()[:2], self.rect()) or 0.0
-        dx = edge - 0.5 * (e_lo + e_hi)
-        dz = 0.5 * (p_lo + p_hi) - self.press_mm(pose, True)
-        return float(dx), float(dz), float(theta - pose.theta_deg)
+        from shared.spaces import COARSE, FINE
 
-    # -- faults
+        pose = self.pose if slip_pose is None else slip_pose
+        best: tuple[int, np.ndarray, float] | None = None
+        st = self.top_state()
+        for sel, grid in ((1, FINE), (0, COARSE)):
+            xs, zs, ts = np.meshgrid(grid.x_mm.values(), grid.z_mm.values(), grid.theta_deg.values(), indexing="ij")
+            geo = self.grasp_geometry(pose, xs, zs, ts)
+            p = ph.grasp_odds(st, geo).p_one
+            i = int(np.argmax(p))
+            cand = (sel, np.array([xs.flat[i], zs.flat[i], ts.flat[i]]), float(p.flat[i]))
+            if best is None or cand[2] > best[2] + 0.01:
+                best = cand
+        assert best is not None
+        return best
+
+    def oracle_action(self, slip_pose: Pose | None = None) -> tuple[float, float, float]:
+        """Best (dx_mm, dz_mm, dtheta_deg) from the hidden state, relative to a hand at slip_pose."""
+        _, a, _ = self.oracle_choice(slip_pose)
+        return float(a[0]), float(a[1]), float(a[2])
+
+    # ------------------------------------------------------------ faults
     def check_camera(self) -> None:
         if self.fault(self.cfg.camera_timeout_prob):
             raise SensorTimeout("sim camera: no frame within the timeout (injected)")
@@ -546,12 +533,25 @@ class SimWorld:
         return None
 
 
-__all__ = [
-    "MATERIALS",
-    "Layer",
-    "Material",
-    "SimConfig",
-    "SimWorld",
-    "edge_distance_mm",
-    "grasp_outcome",
-]
+def _ray_exit(p: np.ndarray, d: np.ndarray, w: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """Distance (mm) along unit d from points p (stack frame, (..., 2)) to where the ray leaves the layer
+    [-w, 0] x [-h, 0]; negative when the point is already past it. hit is False where the line misses it
+    or the layer lies entirely ahead."""
+    lo = np.array([-w, -h])
+    hi = np.array([0.0, 0.0])
+    t_lo = np.full(p.shape[:-1], -np.inf)
+    t_hi = np.full(p.shape[:-1], np.inf)
+    ok = np.ones(p.shape[:-1], dtype=bool)
+    for ax in range(2):
+        pa = p[..., ax]
+        if abs(d[ax]) < 1e-12:
+            ok &= (pa >= lo[ax]) & (pa <= hi[ax])
+            continue
+        ta, tb = (lo[ax] - pa) / d[ax], (hi[ax] - pa) / d[ax]
+        t_lo = np.maximum(t_lo, np.minimum(ta, tb))
+        t_hi = np.minimum(t_hi, np.maximum(ta, tb))
+    hit = ok & (t_lo <= t_hi) & (t_lo <= 0.0)
+    return np.where(hit, t_hi, np.nan), hit
+
+
+__all__ = ["MATERIALS", "STACKS", "SimConfig", "SimWorld"]

@@ -67,49 +67,56 @@ class OcrEngine:
     def __init__(self, threads: int = 2, det_max_side: int = 640) -> None:
         import onnxruntime as ort
         import yaml
-        from rapidocr_onnxruntime.ch_ppocr_det import TextDetector
+        from rapidocr_onnxruntime.ch_ppocr_det.utils import DBPostProcess
 
         root = _package_root()
         cfg: dict[str, Any] = yaml.safe_load((root / "config.yaml").read_text())
-        det_cfg = dict(cfg["Det"])
-        det_cfg.update(
-            model_path=str(root / det_cfg["model_path"]),
-            limit_side_len=det_max_side,
-            limit_type="max",
-            intra_op_num_threads=threads,
-            inter_op_num_threads=1,
-            box_thresh=0.5,
-            unclip_ratio=1.6,
-        )
-        self._det = TextDetector(det_cfg)
         opts = ort.SessionOptions()
         opts.log_severity_level = 4
         opts.intra_op_num_threads = threads
         opts.inter_op_num_threads = 1
         opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        rec_path = root / cfg["Rec"]["model_path"]
-        self._rec = ort.InferenceSession(str(rec_path), sess_options=opts, providers=["CPUExecutionProvider"])
+        # on a shared 2-core machine spinning worker threads slow every process down, this one included
+        opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
+
+        def session(rel: str) -> Any:
+            return ort.InferenceSession(str(root / rel), sess_options=opts, providers=["CPUExecutionProvider"])
+
+        self._det = session(cfg["Det"]["model_path"])
+        self._post = DBPostProcess(
+            thresh=0.3, box_thresh=0.5, max_candidates=1000, unclip_ratio=1.6, use_dilation=True
+        )
+        self._rec = session(cfg["Rec"]["model_path"])
         meta = self._rec.get_modelmeta().custom_metadata_map
         chars = meta["character"].splitlines()
         # CTC classes: 0 is the blank, then the model's table, then a space (the training-time layout)
         self.classes: list[str] = ["", *(unicodedata.normalize("NFKC", c) for c in chars), " "]
+        self._det_input = self._det.get_inputs()[0].name
         self._input = self._rec.get_inputs()[0].name
         self._lock = threading.Lock()
         self.det_max_side = det_max_side
+        self._fold_cache: dict[str, np.ndarray] = {}
 
     # -- detection
     def detect(self, image: np.ndarray, max_side: int | None = None) -> list[TextBox]:
-        """Text quadrilaterals in a BGR image."""
+        """Text quadrilaterals (clockwise from top-left) in a BGR image, found at most ``max_side`` pixels."""
+        h, w = image.shape[:2]
+        limit = max_side or self.det_max_side
+        ratio = min(1.0, limit / max(h, w))
+        rh, rw = max(32, round(h * ratio / 32) * 32), max(32, round(w * ratio / 32) * 32)
+        x = cv2.resize(image, (rw, rh)).astype(np.float32)
+        x = ((x / 255.0 - 0.5) / 0.5).transpose(2, 0, 1)[None]
         with self._lock:
-            if max_side is not None and max_side != self.det_max_side:
-                self._det.limit_side_len = max_side
-            try:
-                boxes, _ = self._det(image)
-            finally:
-                self._det.limit_side_len = self.det_max_side
-        if boxes is None or len(boxes) == 0:
-            return []
-        return [TextBox(np.asarray(b, dtype=np.float32)) for b in boxes]
+            pred = self._det.run(None, {self._det_input: x})[0]
+        boxes, _ = self._post(pred, (h, w))
+        out = []
+        for b in boxes:
+            q = _clockwise(np.asarray(b, dtype=np.float32))
+            q[:, 0] = np.clip(q[:, 0], 0, w - 1)
+            q[:, 1] = np.clip(q[:, 1], 0, h - 1)
+            if np.linalg.norm(q[0] - q[1]) > 3 and np.linalg.norm(q[0] - q[3]) > 3:
+                out.append(TextBox(q))
+        return out
 
     # -- recognition
     @staticmethod
@@ -131,21 +138,25 @@ class OcrEngine:
         m = cv2.getPerspectiveTransform(q.astype(np.float32), dst)
         return cv2.warpPerspective(image, m, (w, h), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
 
-    def recognize(self, crops: Sequence[np.ndarray]) -> list[Recognition]:
-        """Run the recogniser on upright BGR crops, in one batch padded to the widest."""
-        if not crops:
-            return []
+    def recognize(self, crops: Sequence[np.ndarray], batch: int = 8) -> list[Recognition]:
+        """Run the recogniser on upright BGR crops, in batches of similar aspect (less padding)."""
         ratios = [c.shape[1] / max(c.shape[0], 1) for c in crops]
-        width = max(int(REC_HEIGHT * max(max(ratios), 320 / REC_HEIGHT)), 16)
-        batch = np.zeros((len(crops), 3, REC_HEIGHT, width), dtype=np.float32)
-        for i, (c, r) in enumerate(zip(crops, ratios, strict=True)):
-            w = min(width, max(1, math.ceil(REC_HEIGHT * r)))
-            img = cv2.resize(c, (w, REC_HEIGHT)).astype(np.float32)
-            batch[i, :, :, :w] = (img.transpose(2, 0, 1) / 255.0 - 0.5) / 0.5
-        with self._lock:
-            probs = self._rec.run(None, {self._input: batch})[0]
-        return [self._greedy(p, math.ceil(probs.shape[1] * min(1.0, REC_HEIGHT * r / width)) + 1)
-                for p, r in zip(probs, ratios, strict=True)]
+        out: list[Recognition | None] = [None] * len(crops)
+        order = sorted(range(len(crops)), key=lambda i: ratios[i])
+        for start in range(0, len(order), batch):
+            group = order[start : start + batch]
+            width = max(math.ceil(REC_HEIGHT * max(ratios[i] for i in group)), 32)
+            x = np.zeros((len(group), 3, REC_HEIGHT, width), dtype=np.float32)
+            for j, i in enumerate(group):
+                w = min(width, max(1, math.ceil(REC_HEIGHT * ratios[i])))
+                img = cv2.resize(crops[i], (w, REC_HEIGHT)).astype(np.float32)
+                x[j, :, :, :w] = (img.transpose(2, 0, 1) / 255.0 - 0.5) / 0.5
+            with self._lock:
+                probs = self._rec.run(None, {self._input: x})[0]
+            for j, i in enumerate(group):
+                steps = math.ceil(probs.shape[1] * min(1.0, REC_HEIGHT * ratios[i] / width)) + 1
+                out[i] = self._greedy(probs[j], steps)
+        return [r for r in out if r is not None]
 
     def _greedy(self, probs: np.ndarray, steps: int) -> Recognition:
         p = probs[: max(1, min(steps, probs.shape[0]))]
@@ -165,9 +176,7 @@ class OcrEngine:
     # -- scoring given strings
     def alphabet_matrix(self, alphabet: str) -> np.ndarray:
         """(C, len(alphabet) + 2) 0/1 matrix folding the model's classes onto blank, the alphabet, other."""
-        cache = getattr(self, "_fold_cache", None)
-        if cache is None:
-            cache = self._fold_cache = {}
+        cache = self._fold_cache
         if alphabet not in cache:
             m = np.zeros((len(self.classes), len(alphabet) + 2), dtype=np.float32)
             m[0, 0] = 1.0
@@ -176,6 +185,13 @@ class OcrEngine:
                 m[k, 1 + j if j >= 0 else len(alphabet) + 1] = 1.0
             cache[alphabet] = m
         return cache[alphabet]
+
+
+def _clockwise(pts: np.ndarray) -> np.ndarray:
+    """Order four points top-left, top-right, bottom-right, bottom-left (text upright within 45 degrees)."""
+    xs = pts[np.argsort(pts[:, 0])]
+    left, right = xs[:2][np.argsort(xs[:2, 1])], xs[2:][np.argsort(xs[2:, 1])]
+    return np.array([left[0], right[0], right[1], left[1]], dtype=np.float32)
 
 
 def ctc_log_prob(logp: np.ndarray, labels: Sequence[int], blank: int = 0) -> float:

@@ -131,7 +131,7 @@ def test_invalid_endpoint(tmp_path: Path, endpoint: str, field: str) -> None:
 
 
 @pytest.mark.parametrize(
-    "endpoint", ["tcp/127.0.0.1:7447", "udp/[::1]:7447", "tls/host:1", "quic/h:2", "ws/h:3"]
+    "endpoint", ["tcp/127.0.0.1:7447", "udp/[::1]:7447", "quic/h:2", "ws/h:3"]
 )
 def test_valid_endpoints(endpoint: str) -> None:
     assert ZenohConfig(connect=[endpoint]).connect == [endpoint]
@@ -140,7 +140,7 @@ def test_valid_endpoints(endpoint: str) -> None:
 @pytest.mark.parametrize(
     ("content", "field"),
     [
-        ("mode: router\n", "mode"),
+        ("mode: broker\n", "mode"),
         ("multicast_scouting: maybe\n", "multicast_scouting"),
         ("listen: tcp/127.0.0.1:0\n", "listen"),
     ],
@@ -209,7 +209,7 @@ def test_empty_env_values_are_ignored(monkeypatch: pytest.MonkeyPatch) -> None:
 @pytest.mark.parametrize(
     ("var", "value", "field"),
     [
-        ("LTDOM_ZENOH_MODE", "router", "mode"),
+        ("LTDOM_ZENOH_MODE", "broker", "mode"),
         ("LTDOM_ZENOH_CONNECT", "10.0.0.1:7447", "connect"),
         ("LTDOM_ZENOH_LISTEN", "tcp/127.0.0.1:0,nonsense", "listen"),
     ],

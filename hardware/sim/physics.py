@@ -1,0 +1,294 @@
+"""Pure surrogate physics of the soft hand on a stack: contact force, slip slide, grasp outcome, touch, wrench.
+
+Not a finite-element model: closed-form margins whose constants (hardware.sim.materials and the module
+constants below) make the paper's effects appear; docs/sim.md lists which constant reproduces which figure.
+All functions broadcast over numpy arrays so that an oracle can score every action of a grid at once.
+Lengths in mm, forces in N, angles in degrees.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from hardware.sim.materials import Material
+
+REACH_MM = 6.0
+"""How far the inflated index bends its tip below the rest position (beyond the 3 mm slip standoff)."""
+KNUCKLE_MM = 2.5
+"""Over-travel the soft finger absorbs before its rigid base meets the surface (then force jumps)."""
+THETA_LEVER_MM = 20.0
+"""Drop of the index tip per radian of hand tilt theta (half the finger spacing)."""
+FINGER_FORCE_SAT_N = 2.0
+"""Force at which the pneumatic finger's bending saturates: the narrow band of Fig. 7B."""
+FINGER_FORCE_SCALE_MM = 3.0
+"""Deflection over which the soft finger's force rises (tanh law)."""
+RIGID_N_MM = 25.0
+"""Stiffness once the rigid base touches (what a rigid gripper would feel at once)."""
+SUPPORT_COMPLIANCE_MM_N = 0.004
+"""Compliance of the support plane and a few mm of the bottom layers."""
+PAD_ALPHA_MM = 10.0
+"""Fingertip pad length along alpha; a contact overhanging the edge by more than half touches nothing."""
+PAD_BETA_MM = 10.0
+"""Fingertip pad width along beta."""
+TACTILE_SPAN_MM = 20.0
+"""Side of the square fingertip area sampled by the 25x25 deformation field."""
+BEND_FORCE = 0.66
+"""Lift resistance (N) of a flap per N mm of bending stiffness at R_REF_MM from the corner."""
+R_REF_MM = 10.0
+BEND_EXP = 2.0
+"""Lift resistance grows with the distance of the contact from the corner to this power (Fig. 7A)."""
+ASYM_GAIN = 1.0
+"""Extra lift resistance off the corner's bisector: a corner turns diagonally with least energy (Fig. 7A)."""
+R_MIN_N = 0.02
+"""Smallest lift resistance (the flap's own weight and edge friction)."""
+HOLD2_N = 0.03
+"""Own constraint of the second layer against being dragged along."""
+ADHESION_N = 5.0
+"""Bond of a stuck layer to the one below: far above any shear the finger transmits (Fig. S2B)."""
+SOFT_N = 0.04
+"""Width of the force margins' logistic edges: outcome noise no sensor explains."""
+SOFT_MM = 0.7
+"""Width of the geometric margins' logistic edges."""
+SIDE_CATCH_MM = 3.0
+"""A pad closer than this to the side edge presses the side edges of several layers."""
+THETA_MAX_DEG = 6.5
+"""Beyond this tilt the thumb rises over the lifted flap and closes on nothing."""
+SLIDE_JITTER_MM = 0.3
+"""Std of the grasp slide's deviation from the slip's (unforeseeable)."""
+TILT_CATCH_MM = 3.0
+"""Extra edge-catch zone at 90 degrees tilt: loosened layers fan out at the edge."""
+SENSOR_TO_TIP_H = np.array([-0.02, 0.0, 0.12])
+"""Index fingertip relative to the F/T sensor origin, in H (metres; the sensor sits above, between the fingers)."""
+INFLATE_TORQUE_NM = 0.004
+"""Gravity torque change when a finger inflates and its mass moves; its split over axes follows the tilt."""
+
+
+def sigmoid(x: np.ndarray | float) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-np.clip(x, -60.0, 60.0)))
+
+
+def finger_force_curve(deflection_mm: np.ndarray | float) -> np.ndarray:
+    """Force of the soft finger bent back by deflection_mm: saturating, then rigid past the knuckle."""
+    d = np.maximum(np.asarray(deflection_mm, dtype=np.float64), 0.0)
+    soft = FINGER_FORCE_SAT_N * np.tanh(d / FINGER_FORCE_SCALE_MM)
+    return soft + RIGID_N_MM * np.maximum(d - (REACH_MM + KNUCKLE_MM), 0.0)
+
+
+def _curve_slope(d: np.ndarray) -> np.ndarray:
+    c = np.cosh(np.clip(d / FINGER_FORCE_SCALE_MM, -30, 30))
+    return FINGER_FORCE_SAT_N / FINGER_FORCE_SCALE_MM / c**2 + RIGID_N_MM * (d > REACH_MM + KNUCKLE_MM)
+
+
+def contact_force(penetration_mm: np.ndarray | float, compliance_mm_n: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+    """Normal force and finger deflection when the free tip would go penetration_mm into a compliant stack.
+
+    The finger and the stack are springs in series: deflection + compliance * force = penetration.
+    """
+    pen = np.asarray(penetration_mm, dtype=np.float64)
+    c = np.asarray(compliance_mm_n, dtype=np.float64)
+    pos = np.maximum(pen, 0.0)
+    x = pos / (1.0 + c * FINGER_FORCE_SAT_N / FINGER_FORCE_SCALE_MM)
+    for _ in range(8):
+        f = x + c * finger_force_curve(x) - pos
+        x = np.clip(x - f / (1.0 + c * _curve_slope(x)), 0.0, pos)
+    return finger_force_curve(x), x
+
+
+def slide_mm(mat: Material, finger_friction: np.ndarray | float, deflection_mm: np.ndarray | float, tilt_deg: float) -> np.ndarray:
+    """How far the inflating index tip slides along alpha: further on smoother layers, less on light contact."""
+    engaged = np.clip(np.asarray(deflection_mm, dtype=np.float64) / 1.5, 0.0, 1.0)
+    lam = math.sin(math.radians(tilt_deg))
+    return mat.slide_mm * (mat.finger_friction / np.asarray(finger_friction)) * engaged * (1.0 + 0.3 * lam)
+
+
+@dataclass(frozen=True)
+class TopState:
+    """The hidden state that decides a grasp of the current top layer (an oracle may read it)."""
+
+    mat: Material
+    finger_friction: float
+    under_friction: float
+    """Interface between the top layer and the second one."""
+    next_friction: float
+    """Interface between the second and the third layer (or the support)."""
+    stuck: bool
+    bending_n_mm: float
+    compliance_mm_n: float
+    tilt_deg: float
+    loosening: float
+    """Per-trial fluffing of the layers by gravity, 0..1 (only matters when tilted)."""
+    remaining: int
+
+
+@dataclass(frozen=True)
+class GraspGeometry:
+    """Where the index lands at the grasp: distances to the edge ahead and to the side edge, and its gap."""
+
+    edge_mm: np.ndarray
+    """Distance along alpha from the contact to the edge ahead (negative: the pad overhangs it)."""
+    side_mm: np.ndarray
+    """Distance along beta to the nearest side edge."""
+    gap_mm: np.ndarray
+    """Height of the resting index tip above the surface at the contact (negative: below it)."""
+    theta_deg: np.ndarray
+    on_stack: np.ndarray
+    """False where the contact misses the stack entirely."""
+
+
+def lift_resistance(st: TopState, edge_mm: np.ndarray, side_mm: np.ndarray, theta_deg: np.ndarray) -> np.ndarray:
+    """Force the pushed top layer needs to buckle its flap up to the thumb (grows away from the corner)."""
+    a = np.maximum(edge_mm, 0.5)
+    b = np.maximum(side_mm, 0.5)
+    r = np.hypot(a, b)
+    asym = np.abs(a - b) / (a + b)
+    m = st.mat
+    theta_help = 1.0 + m.theta_gain * np.exp(-(((theta_deg - m.theta_opt_deg) / 2.5) ** 2))
+    return R_MIN_N + BEND_FORCE * st.bending_n_mm * (r / R_REF_MM) ** BEND_EXP * (1.0 + ASYM_GAIN * asym) / theta_help
+
+
+@dataclass(frozen=True)
+class GraspOdds:
+    """Probabilities of the three outcomes, and the contact force at the grasp."""
+
+    p_zero: np.ndarray
+    p_multi: np.ndarray
+    force_n: np.ndarray
+
+    @property
+    def p_one(self) -> np.ndarray:
+        return (1.0 - self.p_zero) * (1.0 - self.p_multi)
+
+
+def grasp_odds(st: TopState, g: GraspGeometry) -> GraspOdds:
+    """Outcome probabilities from the contact geometry and the hidden state.
+
+    0 layers: no contact, or finger friction minus the interface's cannot overcome the lift resistance
+    (too little pressure, too far from the edge for stiff paper), or the hand tilts the thumb over the flap.
+    2+ layers: the contact is within the edge-catch zone or over the side edge, the press couples the top
+    layer to the next (force above the pin force, or the rigid base grinds), the interface below the second
+    layer is smoother than the pushed one, the layer is stuck, or tilt has loosened the stack.
+    """
+    m = st.mat
+    lam = math.sin(math.radians(st.tilt_deg)) * (0.6 + 0.8 * st.loosening)
+    pen = REACH_MM + THETA_LEVER_MM * np.sin(np.radians(g.theta_deg)) - g.gap_mm
+    force, defl = contact_force(pen, st.compliance_mm_n)
+    r_lift = lift_resistance(st, g.edge_mm, g.side_mm, g.theta_deg)
+    m0 = (st.finger_friction - st.under_friction) * force - r_lift
+    touching = g.on_stack & (pen > 0.0) & (g.edge_mm > -PAD_ALPHA_MM / 2) & (g.side_mm > -PAD_BETA_MM / 2)
+    p_slide_off = np.where(touching, sigmoid(-m0 / SOFT_N), 1.0)
+    p_thumb = sigmoid((g.theta_deg - THETA_MAX_DEG) / 0.6)
+    p_zero = 1.0 - (1.0 - p_slide_off) * (1.0 - p_thumb)
+
+    coupling = st.under_friction * (1.0 + (force / m.pin_force_n) ** 4)
+    hold = st.next_friction * (1.0 + m.hold_gain * (1.0 - 0.8 * lam))
+    r2 = (1.2 * r_lift + HOLD2_N) * (1.0 - 0.7 * lam)
+    m2 = (hold - coupling) * force + r2 - (ADHESION_N if st.stuck else 0.0)
+    p_drag = sigmoid(-m2 / SOFT_N)
+    catch = m.edge_catch_mm + TILT_CATCH_MM * lam
+    p_edge = sigmoid((catch - g.edge_mm) / SOFT_MM)
+    p_side = 0.7 * sigmoid((SIDE_CATCH_MM - g.side_mm) / SOFT_MM)
+    p_grind = sigmoid((defl - (REACH_MM + KNUCKLE_MM)) / 0.3)
+    p_multi = 1.0 - (1.0 - p_drag) * (1.0 - p_edge) * (1.0 - p_side) * (1.0 - p_grind)
+    if st.remaining < 2:
+        p_multi = np.zeros_like(p_multi)
+    return GraspOdds(p_zero, p_multi, force)
+
+
+def sample_outcome(odds: GraspOdds, remaining: int, u: np.ndarray) -> int:
+    """Layers held, from scalar odds and three uniforms."""
+    if remaining <= 0 or u[0] < float(odds.p_zero):
+        return 0
+    if u[1] < float(odds.p_multi):
+        extra = 0 if u[2] < 0.65 else (1 if u[2] < 0.9 else 2)
+        return min(remaining, 2 + extra)
+    return 1
+
+
+# ---------------------------------------------------------------- touch and force during the slip
+
+_A = np.linspace(-TACTILE_SPAN_MM / 2, TACTILE_SPAN_MM / 2, 25)[:, None]
+_B = np.linspace(-TACTILE_SPAN_MM / 2, TACTILE_SPAN_MM / 2, 25)[None, :]
+GRID_A, GRID_B = np.broadcast_arrays(_A, _B)
+"""Tactile cell offsets from the contact centre along alpha (rows) and beta (columns), mm."""
+
+
+def drag_friction(st: TopState, force_n: float, r_lift: float) -> tuple[float, bool]:
+    """Friction the slip drag settles at, and whether the tip slid on the layer (else the layer moved with it)."""
+    if force_n <= 0.0:
+        return 0.0, True
+    carried = st.under_friction + r_lift / force_n
+    if st.finger_friction <= carried:
+        return st.finger_friction, True
+    return carried, False
+
+
+def tactile_field(
+    st: TopState,
+    force_n: float,
+    deflection_mm: float,
+    on_layer: np.ndarray,
+    phase0: float,
+    direction: float,
+    slid: bool,
+    mu_drag: float,
+    noise: np.ndarray,
+) -> np.ndarray:
+    """Deformation field (25, 25, 3) of the inflated index after its slide, in mm.
+
+    The contact patch grows with the finger's deflection (contact depth), its load with the force; the
+    alpha shear is the drag (finger-layer friction when sliding, the interface's when the layer moved with
+    the tip: stick-slip shows as a front-loaded shear); the texture modulates load and beta shear.
+    """
+    field = noise.astype(np.float32, copy=True)
+    if force_n <= 0.0:
+        return field
+    m = st.mat
+    half_l = 2.0 + 1.8 * math.sqrt(deflection_mm)
+    half_w = 3.0 + 0.8 * math.sqrt(deflection_mm)
+    patch = np.exp(-((GRID_A / half_l) ** 2) - (GRID_B / half_w) ** 2) * on_layer
+    phase = (2 * math.pi / m.texture_period_mm) * (GRID_A * math.cos(direction) + GRID_B * math.sin(direction)) + phase0
+    load = 5.0 * force_n / (half_l * half_w) * patch
+    gamma = load * (1.0 + m.texture_amplitude * np.sin(phase))
+    front = 1.0 + (0.6 * np.tanh(GRID_A / half_l) if slid else 0.0)
+    lam = math.sin(math.radians(st.tilt_deg))
+    field[..., 0] += (-1.5 * mu_drag * gamma * front).astype(np.float32)
+    field[..., 1] += (0.5 * m.texture_amplitude * load * np.cos(phase) + 0.08 * lam * patch).astype(np.float32)
+    field[..., 2] += gamma.astype(np.float32)
+    return field
+
+
+def slip_force_h(st: TopState, force_n: float, mu_drag: float, phase0: float, inflated: bool) -> np.ndarray:
+    """(f_alpha, f_beta, f_gamma) on the hand from the index contact during the slip, in H."""
+    if force_n <= 0.0:
+        return np.zeros(3)
+    lam = math.sin(math.radians(st.tilt_deg))
+    f_beta = 0.25 * st.mat.texture_amplitude * force_n * math.sin(phase0) + 0.05 * lam * force_n
+    return np.array([-0.8 * mu_drag * force_n, f_beta, force_n])
+
+
+def wrench_from_force(force_h: np.ndarray) -> np.ndarray:
+    """(f, m) at the sensor for a force acting at the index fingertip."""
+    return np.concatenate([force_h, np.cross(SENSOR_TO_TIP_H, force_h)])
+
+
+def inflation_torque(tilt_deg: float, fingers_inflated: int) -> np.ndarray:
+    """Gravity torque change of inflated fingers in H: its split over m_alpha and m_beta follows the tilt."""
+    t = math.radians(tilt_deg)
+    return fingers_inflated * INFLATE_TORQUE_NM * np.array([0.0, 0.0, 0.0, math.sin(t), math.cos(t), 0.0])
+
+
+__all__ = [
+    "REACH_MM",
+    "GraspGeometry",
+    "GraspOdds",
+    "TopState",
+    "contact_force",
+    "grasp_odds",
+    "lift_resistance",
+    "sample_outcome",
+    "slide_mm",
+    "tactile_field",
+]

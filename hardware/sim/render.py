@@ -1,0 +1,336 @@
+"""Camera model of the sim: colour with page numbers and QR codes, depth with each material's noise.
+
+The camera looks straight down at the support plane from camera_height (hand_eye of SimWorld). The top
+layer is a textured rectangle in the stack frame (origin at its corner, x towards the right edge, y towards
+the top edge, both negative on the layer), warped into the image by the plane's affine projection, so
+page numbers and QR codes turn with the stack's in-plane orientation. Depth is distance along the optical
+axis plus the surface's noise: a per-frame smooth bias (multipath on glossy and clear surfaces) and
+per-pixel noise, both per material. The depth of a pixel window (the slip crop) is computed by the same
+function as a full frame, so the fast mode that renders only windows sees the same noise model.
+
+Identity marks (docs/sim.md, the contract with the reward service):
+* page: the number ``str(index + 1)`` in ink, digits PAGE_DIGIT_MM tall (about 30 px at 0.4 m), centred
+  PAGE_NUMBER_INSET_MM left of the right edge and min(PAGE_NUMBER_DOWN_MM, height - 20 mm) below the top
+  edge: the lower right margin, far from the slip corner and from the fingers after the grasp;
+* qr: a white label with a QR code (error level M, quiet zone 4 modules), modules QR_MODULE_MM wide (4 px
+  at 0.4 m; 3 px for layers narrower than 190 mm), centred at -min(0.55 width, 110 mm),
+  -min(0.55 height, 125 mm).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from hardware.camera.base import Intrinsics
+from hardware.sim.identity import qr_modules
+from hardware.sim.materials import Material
+
+TEXELS_PER_MM = 2.0
+PAGE_DIGIT_MM = 20.0
+PAGE_NUMBER_INSET_MM = 30.0
+PAGE_NUMBER_DOWN_MM = 150.0
+QR_MODULE_MM = 2.7
+QR_MODULE_SMALL_MM = 2.0
+FLAP_MM = 55.0
+"""Legs of the lifted corner flap of a held layer, seen from above."""
+BACKGROUND_BGR = (28, 30, 32)
+"""Dark support plane: every material is brighter, so a colour segmentation finds the stack."""
+BACKGROUND_NOISE_MM = 0.5
+
+
+@dataclass(frozen=True)
+class LayerLook:
+    """What the camera needs to know about one layer."""
+
+    index: int
+    material: Material
+    color_bgr: tuple[int, int, int]
+    identity: str
+    kind: str
+    size_mm: tuple[float, float]
+    texture_seed: int
+
+
+@dataclass(frozen=True)
+class View:
+    """The scene at capture time, in the sim's terms."""
+
+    corner_xy_m: np.ndarray
+    """Top layer's corner in the world (its edge offset included)."""
+    yaw_deg: float
+    """In-plane orientation of the stack."""
+    top_mm: float
+    """Height of the top surface above the plane."""
+    curl_mm: float
+    top: LayerLook | None
+    """None: the stack is empty (the plane shows)."""
+    held: LayerLook | None
+    """A layer held above the stack (its corner flap occludes the corner region)."""
+    hand_xy_m: np.ndarray | None
+    """Index fingertip position when the hand is low over the stack with fingers closed."""
+    hand_yaw_deg: float
+    hand_z_m: float
+
+
+def _body_text(rng: np.random.Generator, n: int) -> str:
+    letters = "abcdefghijklmnopqrstuvwxyz"
+    words = ["".join(rng.choice(list(letters), size=int(rng.integers(2, 8)))) for _ in range(n)]
+    return " ".join(words)
+
+
+def layer_texture(look: LayerLook) -> np.ndarray:
+    """The layer's printed face, TEXELS_PER_MM texels per mm, row 0 at the top edge, column 0 at the left."""
+    w_mm, h_mm = look.size_mm
+    tw, th = round(w_mm * TEXELS_PER_MM), round(h_mm * TEXELS_PER_MM)
+    rng = np.random.default_rng(look.texture_seed)
+    tex = np.empty((th, tw, 3), dtype=np.uint8)
+    tex[:] = look.color_bgr
+    m = look.material
+    if m.texture_amplitude > 0.1:  # weave / terry / crumb pattern
+        yy, xx = np.mgrid[0:th, 0:tw].astype(np.float32)
+        period = max(m.texture_period_mm * TEXELS_PER_MM, 2.0)
+        weave = np.sin(2 * np.pi * xx / period) * np.sin(2 * np.pi * yy / period)
+        shade = (18.0 * m.texture_amplitude * weave)[..., None]
+        tex = np.clip(tex.astype(np.float32) + shade, 0, 255).astype(np.uint8)
+    ink = tuple(int(c) for c in m.ink_bgr)
+    if look.kind == "page":
+        _print_page(tex, look, rng, ink)
+    else:
+        _print_qr(tex, look)
+    if m.gloss > 0.0:  # specular band of glossy and plastic surfaces
+        xx = np.arange(tw, dtype=np.float32)[None, :]
+        yy = np.arange(th, dtype=np.float32)[:, None]
+        band = np.exp(-(((xx - 0.6 * yy - 0.3 * tw) / (0.08 * tw)) ** 2))
+        tex = np.clip(tex.astype(np.float32) + (30.0 * m.gloss * band)[..., None], 0, 255).astype(np.uint8)
+    return tex
+
+
+def _print_page(tex: np.ndarray, look: LayerLook, rng: np.random.Generator, ink: tuple[int, ...]) -> None:
+    th, tw = tex.shape[:2]
+    w_mm, h_mm = look.size_mm
+    k = TEXELS_PER_MM
+    num_cx = (w_mm - PAGE_NUMBER_INSET_MM) * k
+    num_cy = min(PAGE_NUMBER_DOWN_MM, h_mm - 20.0) * k
+    # Body text in a block that keeps a clear top band and right margin (slip corner, page number);
+    # some lines carry distractor numbers (years, figure numbers), smaller than the page number.
+    line_h = 8.0 * k
+    y = 22.0 * k
+    block_right = int((w_mm - 45.0) * k)
+    while y < th - 12 * k and block_right > 30 * k:
+        text = _body_text(rng, 14)
+        if rng.random() < 0.25:
+            text = f"{rng.integers(1, 400)} " + text + f" {rng.integers(1, 99)}.{rng.integers(0, 9)}"
+        cv2.putText(tex, text, (int(12 * k), int(y)), cv2.FONT_HERSHEY_SIMPLEX, 0.4, ink, 1, cv2.LINE_AA)
+        y += line_h
+    tex[:, block_right:] = look.color_bgr
+    assert num_cx > block_right, (num_cx, block_right)
+    text = look.identity
+    scale = PAGE_DIGIT_MM * k / 22.0
+    thick = max(2, round(1.6 * k))
+    (tw_txt, th_txt), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, scale, thick)
+    org = (int(num_cx - tw_txt / 2), int(num_cy + th_txt / 2))
+    cv2.putText(tex, text, org, cv2.FONT_HERSHEY_SIMPLEX, scale, ink, thick, cv2.LINE_AA)
+
+
+def qr_center_mm(size_mm: tuple[float, float]) -> tuple[float, float]:
+    """QR centre in the stack frame (negative: left of the right edge, below the top edge)."""
+    w_mm, h_mm = size_mm
+    return -min(0.55 * w_mm, 110.0), -min(0.55 * h_mm, 125.0)
+
+
+def page_number_center_mm(size_mm: tuple[float, float]) -> tuple[float, float]:
+    """Page-number centre in the stack frame."""
+    return -PAGE_NUMBER_INSET_MM, -min(PAGE_NUMBER_DOWN_MM, size_mm[1] - 20.0)
+
+
+def _print_qr(tex: np.ndarray, look: LayerLook) -> None:
+    k = TEXELS_PER_MM
+    w_mm, h_mm = look.size_mm
+    mod_mm = QR_MODULE_MM if min(w_mm, h_mm) >= 190.0 else QR_MODULE_SMALL_MM
+    mods = qr_modules(look.identity)
+    n = mods.shape[0]
+    side = round(n * mod_mm * k)
+    img = np.where(mods, 15, 245).astype(np.uint8)
+    img = cv2.resize(img, (side, side), interpolation=cv2.INTER_NEAREST)
+    cx_mm, cy_mm = qr_center_mm(look.size_mm)
+    cx, cy = (w_mm + cx_mm) * k, -cy_mm * k
+    x0, y0 = round(cx - side / 2), round(cy - side / 2)
+    x0, y0 = max(0, x0), max(0, y0)
+    x1, y1 = min(tex.shape[1], x0 + side), min(tex.shape[0], y0 + side)
+    tex[y0:y1, x0:x1] = img[: y1 - y0, : x1 - x0, None]
+
+
+class Renderer:
+    """Renders Views for one camera; caches layer textures and a noise buffer."""
+
+    def __init__(self, intr: Intrinsics, camera_height_m: float, rng: np.random.Generator) -> None:
+        self.intr = intr
+        self.h_cam = camera_height_m
+        self.rng = rng
+        w, h = intr.width, intr.height
+        uu, vv = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+        self.ray_x = (uu - intr.cx) / intr.fx
+        self.ray_y = (vv - intr.cy) / intr.fy
+        self.grad_u = (uu - intr.cx) / w
+        self.grad_v = (vv - intr.cy) / h
+        self.noise = rng.standard_normal((2 * h, 2 * w)).astype(np.float32)
+        tex = rng.integers(-6, 7, size=(h, w, 1))
+        self.background = np.clip(np.array(BACKGROUND_BGR) + tex, 0, 255).astype(np.uint8)
+        self._tex: OrderedDict[tuple[int, int], np.ndarray] = OrderedDict()
+
+    # -- geometry
+    def _scale(self, height_m: float) -> float:
+        return self.h_cam - height_m
+
+    def pixel_to_stack_mm(self, rx: np.ndarray, ry: np.ndarray, view: View, height_m: float) -> tuple[np.ndarray, np.ndarray]:
+        """Rays (normalised camera coordinates) hitting the plane at height_m, in the stack frame, mm."""
+        s = self._scale(height_m)
+        x = rx * s - view.corner_xy_m[0]
+        y = -ry * s - view.corner_xy_m[1]
+        c, sn = math.cos(math.radians(view.yaw_deg)), math.sin(math.radians(view.yaw_deg))
+        return (c * x + sn * y) * 1000.0, (-sn * x + c * y) * 1000.0
+
+    def stack_mm_to_pixel(self, xs: float, ys: float, view: View, height_m: float) -> tuple[float, float]:
+        c, sn = math.cos(math.radians(view.yaw_deg)), math.sin(math.radians(view.yaw_deg))
+        xw = view.corner_xy_m[0] + (c * xs - sn * ys) / 1000.0
+        yw = view.corner_xy_m[1] + (sn * xs + c * ys) / 1000.0
+        s = self._scale(height_m)
+        return self.intr.cx + self.intr.fx * xw / s, self.intr.cy - self.intr.fy * yw / s
+
+    # -- depth
+    def _frame_bias(self, mat: Material | None) -> tuple[float, float, float, int, int]:
+        r = self.rng
+        if mat is None:
+            b = (0.0, 0.0, 0.0)
+        else:
+            b = (
+                mat.depth_bias_mean_mm + mat.depth_bias_mm * float(r.standard_normal()),
+                0.5 * mat.depth_bias_mm * float(r.standard_normal()),
+                0.5 * mat.depth_bias_mm * float(r.standard_normal()),
+            )
+        h, w = self.intr.height, self.intr.width
+        return b[0], b[1], b[2], int(r.integers(0, h)), int(r.integers(0, w))
+
+    def depth(self, view: View, window: tuple[int, int, int, int] | None = None) -> np.ndarray:
+        """Depth (metres) of the whole frame, or of window (u0, v0, width, height), with a fresh frame's noise."""
+        u0, v0, ww, wh = window if window is not None else (0, 0, self.intr.width, self.intr.height)
+        mat = view.top.material if view.top is not None else None
+        b0, b1, b2, nv, nu = self._frame_bias(mat)
+        noise = self.noise[nv + v0 : nv + v0 + wh, nu + u0 : nu + u0 + ww]
+        depth = np.full((wh, ww), self.h_cam, dtype=np.float32)
+        std = np.full((wh, ww), BACKGROUND_NOISE_MM / 1000.0, dtype=np.float32)
+        if view.top is not None and mat is not None:
+            top_m = view.top_mm / 1000.0
+            w_mm, h_mm = view.top.size_mm
+            corners = [self.stack_mm_to_pixel(x, y, view, top_m) for x, y in ((0, 0), (-w_mm, 0), (-w_mm, -h_mm), (0, -h_mm))]
+            box = _clip_box(corners, (u0, v0, ww, wh))
+            if box is not None:
+                bu0, bv0, bu1, bv1 = box
+                sl = (slice(bv0, bv1), slice(bu0, bu1))
+                rx, ry = self.ray_x[sl], self.ray_y[sl]
+                xs, ys = self.pixel_to_stack_mm(rx, ry, view, top_m)
+                inside = (xs <= 0) & (xs >= -w_mm) & (ys <= 0) & (ys >= -h_mm)
+                bias = (b0 + b1 * self.grad_u[sl] + b2 * self.grad_v[sl]) * np.float32(0.001)
+                local = (slice(bv0 - v0, bv1 - v0), slice(bu0 - u0, bu1 - u0))
+                depth[local] = np.where(inside, np.float32(self.h_cam - top_m) + bias, depth[local])
+                std[local] = np.where(inside, np.float32(mat.depth_noise_mm / 1000.0), std[local])
+                if view.curl_mm > 0.0:  # the curled corner, within ~5 decay lengths of it
+                    cu, cv = corners[0]
+                    reach = 125.0 * self.intr.fx / 1000.0 / self._scale(top_m) * 1.0
+                    cbox = _clip_box([(cu - reach, cv - reach), (cu + reach, cv + reach)], (bu0, bv0, bu1 - bu0, bv1 - bv0))
+                    if cbox is not None:
+                        cu0, cv0, cu1, cv1 = cbox
+                        csl = (slice(cv0 - bv0, cv1 - bv0), slice(cu0 - bu0, cu1 - bu0))
+                        curl = view.curl_mm * np.exp(-np.hypot(xs[csl], ys[csl]) / 25.0) * inside[csl]
+                        dl = (slice(cv0 - v0, cv1 - v0), slice(cu0 - u0, cu1 - u0))
+                        depth[dl] -= (curl * 0.001).astype(np.float32)
+        self._overlay_depth(depth, view, (u0, v0, ww, wh))
+        return depth + noise * std
+
+    # -- colour
+    def texture(self, look: LayerLook) -> np.ndarray:
+        key = (look.index, look.texture_seed)
+        tex = self._tex.get(key)
+        if tex is None:
+            tex = layer_texture(look)
+            self._tex[key] = tex
+            if len(self._tex) > 6:
+                self._tex.popitem(last=False)
+        else:
+            self._tex.move_to_end(key)
+        return tex
+
+    def _affine(self, view: View, look: LayerLook, height_m: float) -> np.ndarray:
+        """Texel (column, row) -> pixel (u, v) affine map for a layer lying at height_m."""
+        w_mm, h_mm = look.size_mm
+        k = TEXELS_PER_MM
+        src, dst = [], []
+        for col, row in ((0.0, 0.0), (w_mm * k, 0.0), (0.0, h_mm * k)):
+            xs, ys = col / k - w_mm, -row / k
+            src.append((col - 0.5, row - 0.5))
+            dst.append(self.stack_mm_to_pixel(xs, ys, view, height_m))
+        return cv2.getAffineTransform(np.float32(src), np.float32(dst))
+
+    def color(self, view: View) -> np.ndarray:
+        frame = self.background.copy()
+        size = (self.intr.width, self.intr.height)
+        if view.top is not None:
+            tex = self.texture(view.top)
+            m = self._affine(view, view.top, view.top_mm / 1000.0)
+            cv2.warpAffine(tex, m, size, dst=frame, flags=cv2.INTER_AREA, borderMode=cv2.BORDER_TRANSPARENT)
+        self._overlay_color(frame, view)
+        return frame
+
+    # -- the hand and the held layer (after the grasp)
+    def _overlay_polys(self, view: View) -> list[tuple[np.ndarray, tuple[int, int, int], float]]:
+        """Polygons (pixel coordinates) drawn over the stack: held flap, then fingers; with their heights."""
+        out: list[tuple[np.ndarray, tuple[int, int, int], float]] = []
+        if view.hand_xy_m is None:
+            return out
+        lift_m = view.hand_z_m
+        if view.held is not None:
+            h = lift_m - 0.015
+            pts = [(0.0, 0.0), (-FLAP_MM, 0.0), (0.0, -FLAP_MM)]
+            poly = np.array([self.stack_mm_to_pixel(x, y, view, h) for x, y in pts])
+            shade = tuple(int(0.8 * c) for c in view.held.color_bgr)
+            out.append((poly, shade, h))
+        a = math.radians(view.hand_yaw_deg)
+        al, be = np.array([math.cos(a), math.sin(a)]), np.array([math.sin(a), -math.cos(a)])
+        for tip in (view.hand_xy_m, view.hand_xy_m + 0.04 * al):
+            corners = [tip + s_b * 0.008 * be + s_a * 0.006 * al for s_a, s_b in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+            s = self._scale(lift_m)
+            poly = np.array([(self.intr.cx + self.intr.fx * c[0] / s, self.intr.cy - self.intr.fy * c[1] / s) for c in corners])
+            out.append((poly, (60, 60, 64), lift_m))
+        return out
+
+    def _overlay_color(self, frame: np.ndarray, view: View) -> None:
+        for poly, bgr, _ in self._overlay_polys(view):
+            cv2.fillPoly(frame, [np.round(poly * 16).astype(np.int32)], bgr, lineType=cv2.LINE_AA, shift=4)
+
+    def _overlay_depth(self, depth: np.ndarray, view: View, window: tuple[int, int, int, int]) -> None:
+        u0, v0, ww, wh = window
+        for poly, _, h in self._overlay_polys(view):
+            mask = np.zeros((wh, ww), dtype=np.uint8)
+            shifted = poly - np.array([u0, v0])
+            cv2.fillPoly(mask, [np.round(shifted * 16).astype(np.int32)], 1, lineType=cv2.LINE_8, shift=4)
+            depth[mask > 0] = np.float32(self.h_cam - h)
+
+
+def _clip_box(pts: list[tuple[float, float]], window: tuple[int, int, int, int]) -> tuple[int, int, int, int] | None:
+    """Integer pixel box (u0, v0, u1, v1) covering pts, clipped to window (u0, v0, width, height)."""
+    u0, v0, ww, wh = window
+    us = [p[0] for p in pts]
+    vs = [p[1] for p in pts]
+    a0, b0 = max(u0, math.floor(min(us)) - 1), max(v0, math.floor(min(vs)) - 1)
+    a1, b1 = min(u0 + ww, math.ceil(max(us)) + 2), min(v0 + wh, math.ceil(max(vs)) + 2)
+    if a0 >= a1 or b0 >= b1:
+        return None
+    return a0, b0, a1, b1
+
+
+__all__ = ["LayerLook", "Renderer", "View", "layer_texture", "page_number_center_mm", "qr_center_mm"]

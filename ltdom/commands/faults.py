@@ -1,0 +1,93 @@
+"""`ltdom faults`: fault injection, fuzzing and soak on the real multi-process system."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+
+def faults(
+    json_path: Annotated[Path | None, typer.Option("--json", help="Write the report as JSON here.")] = None,
+    kills: Annotated[
+        int, typer.Option(min=0, help="kill -9 of the learner, and of an actor, this many times each.")
+    ] = 20,
+    partition_s: Annotated[float, typer.Option(min=0, help="Seconds the learner is unreachable.")] = 30.0,
+    fuzz_per_key: Annotated[int, typer.Option(min=0, help="Malformed messages per listened key.")] = 10_000,
+    soak_s: Annotated[float, typer.Option(min=0, help="Soak duration in seconds (0: skip).")] = 1800.0,
+    soak_cells: Annotated[int, typer.Option(min=1, help="Simulated cells in the soak.")] = 4,
+    work_dir: Annotated[
+        Path | None, typer.Option(help="Where the runs go (default: a temporary dir).")
+    ] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the fault schedule and fuzzer.")] = 0,
+) -> None:
+    """Kill services, cut the network, fuzz every key and soak; print the table; exit 1 on any loss."""
+    from ltdom.faults import run
+
+    console = Console()
+    with tempfile.TemporaryDirectory(prefix="ltdom-faults-") as tmp:
+        root = work_dir or Path(tmp)
+        result = run(json_path, root, kills, partition_s, fuzz_per_key, soak_s, soak_cells, seed)
+    print_report(result, console)
+    raise typer.Exit(0 if passed(result) else 1)
+
+
+def passed(result: dict[str, Any]) -> bool:
+    rows = result["faults"]
+    ok = all(
+        r["lost"] == 0 and r["duplicated"] == 0 and r["crashed"] == 0 and r["versions_monotonic"]
+        for r in rows
+    )
+    fz = result.get("fuzz") or {}
+    if fz:
+        ok = (
+            ok
+            and not fz["crashed"]
+            and fz["store"]["invalid_rows"] == 0
+            and fz["store"]["unknown_cell_rows"] == 0
+        )
+        ok = ok and fz["store"]["replayed_stored"] == fz["store"]["replayed_sent_unique"]
+    soak = result.get("soak")
+    if soak:
+        ok = ok and soak["lost"] == 0 and soak["crashed"] == 0 and soak["max_rss_growth"] < 0.10
+    return ok
+
+
+def print_report(result: dict[str, Any], console: Console) -> None:
+    t = Table(title="ltdom faults")
+    for col in ("fault", "injected", "produced", "stored", "lost", "duplicated", "crashed"):
+        t.add_column(col, justify="left" if col == "fault" else "right")
+    for r in result["faults"]:
+        t.add_row(
+            r["fault"],
+            *(str(r[k]) for k in ("injected", "produced", "stored", "lost", "duplicated", "crashed")),
+        )
+    console.print(t)
+    fz = result.get("fuzz")
+    if fz:
+        ft = Table(title="fuzzer: rejections by reason")
+        ft.add_column("service")
+        ft.add_column("reason")
+        ft.add_column("count", justify="right")
+        for svc, reasons in fz["rejected"].items():
+            for reason, n in sorted(reasons.items()):
+                ft.add_row(svc, reason, str(n))
+        console.print(ft)
+        console.print(
+            f"fuzz: episodes {fz['episodes']['acks']}, reward {fz['reward']}, huge {fz['huge']['acks']}, "
+            f"store {fz['store']}, crashed {fz['crashed'] or 'none'}"
+        )
+    soak = result.get("soak")
+    if soak:
+        console.print(
+            f"soak {soak['cells']} cells {soak['seconds']:.0f} s: produced {soak['produced']} stored "
+            f"{soak['stored']} lost {soak['lost']}; max RSS growth after warm-up {soak['max_rss_growth']:.1%}; "
+            f"fd growth {soak['fd_growth']}; spool backlog at end {soak['spool_pending_end_of_soak']}"
+        )
+    console.print("[green]PASS[/]" if passed(result) else "[red]FAIL[/]")
+    console.print(json.dumps({"passed": passed(result)}))

@@ -1,0 +1,78 @@
+"""``ltdom router``: a Zenoh router in Python (zenoh-python opens a session in router mode), for machines
+without Eclipse Zenoh's router image or zenohd; services then join it in client mode."""
+
+from __future__ import annotations
+
+import json
+import logging
+import signal
+import threading
+from typing import Annotated
+
+import typer
+
+log = logging.getLogger("ltdom.router")
+
+
+def router_config(listen: list[str], connect: list[str], multicast: bool) -> object:
+    """A zenoh.Config for a router on explicit endpoints (multicast scouting off unless asked for)."""
+    import zenoh
+
+    from shared.config import ZenohConfig
+
+    ZenohConfig(listen=listen, connect=connect)  # same endpoint rules as every service; raises on a bad one
+    c = zenoh.Config()
+    c.insert_json5("mode", json.dumps("router"))
+    c.insert_json5("listen/endpoints", json.dumps(listen))
+    c.insert_json5("connect/endpoints", json.dumps(connect))
+    c.insert_json5("scouting/multicast/enabled", json.dumps(multicast))
+    return c
+
+
+def serve_router(listen: list[str], connect: list[str], multicast: bool, stop: threading.Event) -> None:
+    """Run a router until ``stop`` is set; logs each client that joins or leaves the fleet."""
+    import zenoh
+
+    from shared import keys
+
+    zenoh.init_log_from_env_or("error")
+    with zenoh.open(router_config(listen, connect, multicast)) as session:  # type: ignore[arg-type]
+        log.info("Zenoh router %s listening on %s", session.zid(), ", ".join(listen))
+
+        def on_alive(sample: zenoh.Sample) -> None:
+            joined = sample.kind == zenoh.SampleKind.PUT
+            log.info("%s %s", keys.last_segment(str(sample.key_expr)), "joined" if joined else "left")
+
+        sub = session.liveliness().declare_subscriber(keys.ALIVE_ALL, on_alive)
+        try:
+            stop.wait()
+        finally:
+            sub.undeclare()
+
+
+def router(
+    listen: Annotated[
+        list[str] | None, typer.Option("--listen", "-l", help="Endpoint to listen on (repeatable).")
+    ] = None,
+    connect: Annotated[
+        list[str] | None, typer.Option("--connect", "-e", help="Another router to connect to (repeatable).")
+    ] = None,
+    multicast: Annotated[bool, typer.Option(help="Answer UDP multicast scouting.")] = False,
+) -> None:
+    """Run a Zenoh router (default tcp/0.0.0.0:7447) for services in client mode."""
+    from ltdom.runner import setup_logging
+    from shared.config import ConfigError
+
+    setup_logging("router")
+    endpoints = listen or ["tcp/0.0.0.0:7447"]
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    try:
+        serve_router(endpoints, connect or [], multicast, stop)
+    except (ConfigError, ValueError) as exc:
+        typer.echo(f"ltdom router: cannot start: {' '.join(str(exc).split())}", err=True)
+        raise typer.Exit(2) from None
+    except Exception as exc:  # zenoh.ZError on a taken port, for one
+        typer.echo(f"ltdom router: stopped: {type(exc).__name__}: {exc}", err=True)
+        raise typer.Exit(1) from None

@@ -1,0 +1,147 @@
+"""TLS and user/password authentication between a client and a router, on real Zenoh sessions."""
+
+from __future__ import annotations
+
+import datetime
+import ipaddress
+import socket
+import time
+from pathlib import Path
+
+import pytest
+import zenoh
+from cryptography import x509
+from cryptography.hazmat.primitives import hashes, serialization
+from cryptography.hazmat.primitives.asymmetric import rsa
+from cryptography.x509.oid import NameOID
+
+from shared.config import ZenohConfig
+from shared.zenoh_session import open_session
+
+
+def _key() -> rsa.RSAPrivateKey:
+    return rsa.generate_private_key(public_exponent=65537, key_size=2048)
+
+
+def _write_pki(d: Path) -> tuple[Path, Path, Path]:
+    """A throwaway CA and a server certificate for localhost / 127.0.0.1."""
+    now = datetime.datetime.now(datetime.UTC)
+    ca_key, srv_key = _key(), _key()
+    ca_name = x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "ltdom-test-ca")])
+    ca = (
+        x509.CertificateBuilder()
+        .subject_name(ca_name)
+        .issuer_name(ca_name)
+        .public_key(ca_key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(now - datetime.timedelta(minutes=5))
+        .not_valid_after(now + datetime.timedelta(days=1))
+        .add_extension(x509.BasicConstraints(ca=True, path_length=None), critical=True)
+        .sign(ca_key, hashes.SHA256())
+    )
+    srv = (
+        x509.CertificateBuilder()
+        .subject_name(x509.Name([x509.NameAttribute(NameOID.COMMON_NAME, "localhost")]))
+        .issuer_name(ca_name)
+        .public_key(srv_key.public_key())
+        .serial_number(x509.random_serial_number())
+        .not_valid_before(now - datetime.timedelta(minutes=5))
+        .not_valid_after(now + datetime.timedelta(days=1))
+        .add_extension(
+            x509.SubjectAlternativeName(
+                [x509.DNSName("localhost"), x509.IPAddress(ipaddress.ip_address("127.0.0.1"))]
+            ),
+            critical=False,
+        )
+        .sign(ca_key, hashes.SHA256())
+    )
+    ca_pem, cert_pem, key_pem = d / "ca.pem", d / "server.pem", d / "server.key"
+    ca_pem.write_bytes(ca.public_bytes(serialization.Encoding.PEM))
+    cert_pem.write_bytes(srv.public_bytes(serialization.Encoding.PEM))
+    key_pem.write_bytes(
+        srv_key.private_bytes(
+            serialization.Encoding.PEM, serialization.PrivateFormat.PKCS8, serialization.NoEncryption()
+        )
+    )
+    return ca_pem, cert_pem, key_pem
+
+
+def _port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+@pytest.fixture(scope="module")
+def secured_router(tmp_path_factory: pytest.TempPathFactory):  # type: ignore[no-untyped-def]
+    d = tmp_path_factory.mktemp("pki")
+    ca, cert, key = _write_pki(d)
+    users = d / "users.txt"
+    users.write_text("cell-a:right-password\nlearner:another\n")
+    port = _port()
+    cfg = ZenohConfig(
+        mode="router",
+        listen=[f"tls/127.0.0.1:{port}"],
+        auth_dictionary=users,
+        tls_root_ca=ca,
+        tls_listen_cert=cert,
+        tls_listen_key=key,
+        user="router",
+        password="router-password",
+    )
+    got: list[bytes] = []
+    with open_session(cfg) as router:
+        sub = router.declare_subscriber("ltdom/v1/test", lambda s: got.append(s.payload.to_bytes()))
+        yield port, ca, got
+        sub.undeclare()
+
+
+def test_client_with_right_credentials_talks_over_tls(secured_router) -> None:  # type: ignore[no-untyped-def]
+    port, ca, got = secured_router
+    cfg = ZenohConfig(
+        mode="client",
+        connect=[f"tls/localhost:{port}"],
+        tls_root_ca=ca,
+        user="cell-a",
+        password="right-password",
+    )
+    with open_session(cfg) as s:
+        time.sleep(0.3)
+        s.put("ltdom/v1/test", b"hello over tls")
+        deadline = time.time() + 5
+        while b"hello over tls" not in got and time.time() < deadline:
+            time.sleep(0.05)
+    assert b"hello over tls" in got
+
+
+@pytest.mark.parametrize(("user", "password"), [("cell-a", "wrong"), ("stranger", "right-password")])
+def test_client_with_wrong_credentials_is_refused(secured_router, user: str, password: str) -> None:  # type: ignore[no-untyped-def]
+    port, ca, _ = secured_router
+    cfg = ZenohConfig(
+        mode="client", connect=[f"tls/localhost:{port}"], tls_root_ca=ca, user=user, password=password
+    )
+    with pytest.raises(zenoh.ZError):
+        open_session(cfg).close()
+
+
+def test_client_without_the_ca_is_refused(secured_router, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    port, _, _ = secured_router
+    other_ca, _, _ = _write_pki(tmp_path)
+    cfg = ZenohConfig(
+        mode="client",
+        connect=[f"tls/localhost:{port}"],
+        tls_root_ca=other_ca,
+        user="cell-a",
+        password="right-password",
+    )
+    with pytest.raises(zenoh.ZError):
+        open_session(cfg).close()
+
+
+def test_tls_endpoints_need_certificates(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="tls_root_ca"):
+        ZenohConfig(connect=["tls/localhost:7447"])
+    with pytest.raises(ValueError, match="tls_listen_cert"):
+        ca = tmp_path / "ca.pem"
+        ca.write_text("x")
+        ZenohConfig(listen=["tls/127.0.0.1:7447"], tls_root_ca=ca)
