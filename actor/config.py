@@ -6,6 +6,7 @@ from pathlib import Path
 
 from pydantic import Field, field_validator
 
+from actor.slip.planner import SlipConfig
 from hardware.factory import CellConfig
 from shared.config import SACConfig, StrictModel, ZenohConfig
 from shared.keys import check_cell_id
@@ -23,6 +24,8 @@ class ActorConfig(StrictModel):
     """The cell's devices: simulated or real."""
     sac: SACConfig = Field(default_factory=SACConfig)
     """Network shapes; must match the learner's."""
+    variant: str = "ours"
+    """Policy variant: ours, OV, NT, NF, SL, NA or PB (paper S8); parameters of another variant are refused."""
     spool_path: Path = Path("data/cells/a/spool.sqlite")
     """SQLite spool of episodes not yet acknowledged by the learner."""
     mode: Mode = Mode.TRAIN
@@ -43,6 +46,8 @@ class ActorConfig(StrictModel):
     """Seed for exploration sampling."""
     min_episode_s: float = Field(0.0, ge=0)
     """Pace episodes to last at least this long (for simulated cells; a real robot sets its own pace)."""
+    slip: SlipConfig = Field(default_factory=SlipConfig)
+    """Slip module: trained network weights, segmenter, fast inference path."""
     torch_threads: int = Field(1, ge=1)
     """CPU threads for torch inference."""
     recording: Path | None = None
@@ -56,3 +61,10 @@ class ActorConfig(StrictModel):
     @classmethod
     def _cell(cls, v: str) -> str:
         return check_cell_id(v)
+
+    @field_validator("variant")
+    @classmethod
+    def _variant(cls, v: str) -> str:
+        from shared.networks import parse_variant
+
+        return parse_variant(v).value

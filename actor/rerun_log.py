@@ -5,7 +5,7 @@ Entity paths (timeline ``episode`` = the episode's seq):
 ========================================  =================================================================
 ``camera/color``                          pre-grasp colour image (JPEG)
 ``camera/mask``                           outline of the object mask (line strips in image pixels)
-``camera/affordance``                     the slip network's affordance map, colour-mapped (when it has one)
+``camera/affordance``                     the slip network's affordance map, colour-mapped RGBA PNG (when it has one)
 ``camera/slip``, ``camera/slip_direction``  chosen slip pixel and an arrow along the slip direction
 ``vis/depth_crop``                        the 40x40 depth crop, mm relative to its centre (float image)
 ``tactile/{index,thumb}/{alpha,beta,gamma}``  each channel of each fingertip field (float image)
@@ -84,6 +84,16 @@ def colourise(values: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(cv2.applyColorMap(u8, cv2.COLORMAP_TURBO), cv2.COLOR_BGR2RGB)
 
 
+def affordance_png(values: np.ndarray) -> bytes | None:
+    """The map as an RGBA PNG whose opacity follows the value, so low affordance leaves the image visible."""
+    v = np.clip(np.nan_to_num(values, nan=0.0), 0.0, 1.0)
+    rgb = colourise(v)
+    alpha = np.clip(v * 2.0, 0.0, 1.0) * 200.0
+    bgra = np.dstack([cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), alpha.astype(np.uint8)])
+    ok, png = cv2.imencode(".png", bgra, [cv2.IMWRITE_PNG_COMPRESSION, 6])
+    return png.tobytes() if ok else None
+
+
 def log_trial(
     rec: Recorder, trial: Trial, success_rate: float | None, affordance_map: np.ndarray | None = None
 ) -> None:
@@ -106,14 +116,11 @@ def log_trial(
         rec.log(f"{base}/camera/mask", rr.LineStrips2D(mask_outline(mask), colors=[(0, 200, 255)], radii=1.5))
     amap = affordance_map if affordance_map is not None else getattr(slip, "affordance_map", None)
     if amap is not None:
-        rgb = colourise(np.asarray(amap, dtype=np.float32))
-        ok, png = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 80])
-        if ok:
+        png = affordance_png(np.asarray(amap, dtype=np.float32))
+        if png is not None:
             rec.log(
                 f"{base}/camera/affordance",
-                rr.EncodedImage(
-                    contents=png.tobytes(), media_type="image/jpeg", opacity=0.45, draw_order=1.0
-                ),
+                rr.EncodedImage(contents=png, media_type="image/png", draw_order=1.0),
             )
     rec.log(
         f"{base}/camera/slip",

@@ -7,6 +7,7 @@ import logging
 import queue
 import threading
 import time
+import uuid
 from collections import Counter, deque
 
 import numpy as np
@@ -18,6 +19,7 @@ from actor.config import ActorConfig
 from actor.episode import Trial, run_trial
 from actor.rerun_log import log_trial
 from actor.sender import EpisodeSender
+from actor.slip import configure as configure_slip
 from actor.spool import Spool
 from hardware.cell import Cell, SceneInfo
 from hardware.factory import build_cell
@@ -39,6 +41,10 @@ from shared.viz import Recorder
 from shared.zenoh_session import open_session
 
 log = logging.getLogger("ltdom.actor")
+RESET_CHECKS = 5
+"""Failed reset checks (first layer not read) before the cell pauses for a person."""
+RESET_CHECK_S = 600.0
+"""Longest wait for a reset to be confirmed (a slow recycler or an operator)."""
 
 
 class ParamSlot:
@@ -78,7 +84,7 @@ class Actor:
         self.paused = False
         self.last_error: str | None = None
         self.rewards: deque[float] = deque(maxlen=100)
-        self.policy = DualPolicy(cfg.sac, seed=cfg.seed)
+        self.policy = DualPolicy(cfg.sac, seed=cfg.seed, variant=cfg.variant)
         self.rejected: Counter[str] = Counter()
         self.sender: EpisodeSender | None = None
         self.producer_done = threading.Event()
@@ -141,6 +147,35 @@ class Actor:
     def _reset(self, cell: Cell) -> None:
         self.state = CellState.RESETTING
         cell.recycler.reset()
+        self._confirm_reset(cell)
+
+    def _confirm_reset(self, cell: Cell) -> None:
+        """Training goes on only once the reward service reads the first layer on top; until it does, reset
+        again (a few times), then pause the cell for a person. Without a reward service there is no check."""
+        ask = getattr(self, "_ask_reward", None)
+        deadline, failures, detail = time.time() + RESET_CHECK_S, 0, ""
+        while ask is not None and not self.stop.is_set() and time.time() < deadline:
+            try:
+                frame = cell.camera.capture()
+            except Exception as exc:  # a missed frame is one more try, never a crash
+                detail = f"no frame for the reset check: {exc}"
+                failures += 1
+            else:
+                rep = ask(str(uuid.uuid4()), cell.scene(), None, frame.color, purpose="reset_check")
+                if rep is None or not rep.reset:
+                    return
+                detail = rep.detail
+                failures += 0 if detail.startswith("reset action still running") else 1
+            if failures >= RESET_CHECKS:
+                break
+            log.warning("cell %s: stack not restored yet (%s)", self.cfg.cell_id, detail)
+            self.stop.wait(1.0)
+            if failures:
+                cell.recycler.reset()
+        if ask is not None and not self.stop.is_set():
+            self.paused = True
+            self.last_error = f"stack reset not confirmed, cell paused: {detail}"[:2000]
+            log.error("cell %s: %s", self.cfg.cell_id, self.last_error)
 
     def _wake_sender(self) -> None:
         if self.sender is not None:
@@ -150,7 +185,7 @@ class Actor:
 
     def _reward_fn(self, session: zenoh.Session):  # type: ignore[no-untyped-def]
         def ask(
-            episode_id: str, scene: SceneInfo, reported: int | None, image: np.ndarray
+            episode_id: str, scene: SceneInfo, reported: int | None, image: np.ndarray, purpose: str | None = None
         ) -> RewardReply | None:
             req = RewardRequest(
                 cell_id=self.cfg.cell_id,
@@ -161,6 +196,7 @@ class Actor:
                 stack_layers=scene.stack_layers,
                 reported_layers=reported,
                 image=image,
+                purpose=purpose,
             )
             try:
                 for reply in session.get(
@@ -180,6 +216,7 @@ class Actor:
             log.warning("no reward for episode %s: stored with reward unknown", episode_id)
             return None
 
+        self._ask_reward = ask
         return ask
 
     # --- heartbeat ----------------------------------------------------------------------------------------
@@ -212,6 +249,7 @@ class Actor:
 
     def run(self) -> None:
         torch.set_num_threads(self.cfg.torch_threads)
+        configure_slip(self.cfg.slip)  # load and check the slip network before the cell starts
         cid = self.cfg.cell_id
         with open_session(self.cfg.zenoh) as session, Spool(self.cfg.spool_path) as spool:
             subscribers = [

@@ -1,50 +1,203 @@
-"""Build a Cell from config; real drivers join as new `kind` branches, imported lazily inside them."""
+"""Build a Cell from config; real drivers join as new `kind` branches, imported lazily inside them.
+
+kind sim: every device simulated on one SimWorld. kind real: the drivers named by each device's kind
+(ur5, realsense, netft, camera tactile, ur_valves or serial hand), with the safety watchdog around the arm.
+kind fake: the same real drivers against protocol-level fakes tied to a SimWorld (hardware.fakes.rig), for
+tests and `ltdom cell check --fake`.
+"""
 
 from __future__ import annotations
 
-from typing import Literal
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
-from pydantic import Field
+from pydantic import Field, model_validator
 
-from hardware.arm.base import ArmConfig
+from hardware.arm.base import AnyArmConfig, Arm, ArmConfig, UR5Config
 from hardware.arm.factory import make_arm
-from hardware.camera.base import CameraConfig
+from hardware.calibration import HandEyeCalibration, camera_to_world_at
+from hardware.camera.base import AnyCameraConfig, Camera, CameraConfig
 from hardware.camera.factory import make_camera
 from hardware.cell import Cell
-from hardware.ft.base import ForceTorqueConfig
+from hardware.ft.base import AnyForceTorqueConfig, ForceTorque, ForceTorqueConfig
 from hardware.ft.factory import make_ft
-from hardware.hand.base import HandConfig
+from hardware.geometry import pose_to_matrix
+from hardware.hand.base import AnyHandConfig, Hand, HandConfig, ValveHandConfig
 from hardware.hand.factory import make_hand
-from hardware.recycler.base import RecyclerConfig
+from hardware.recycler.base import AnyRecyclerConfig, Recycler, RecyclerConfig
 from hardware.recycler.factory import make_recycler
+from hardware.scene import SceneSource
 from hardware.sim.world import SimConfig
-from hardware.tactile.base import TactileConfig
+from hardware.static_scene import SceneConfig, StaticScene
+from hardware.tactile.base import AnyTactileConfig, Finger, Tactile, TactileConfig
 from hardware.tactile.factory import make_tactile
+from hardware.watchdog import GuardedArm, WatchdogConfig
 from shared.config import StrictModel
+
+if TYPE_CHECKING:
+    from hardware.arm.ur5 import URBackend
+    from hardware.camera.realsense import FrameStream
+    from hardware.sim.world import SimWorld
+    from hardware.tactile.camera_tactile import Capture
+
+log = logging.getLogger(__name__)
+
+DEVICES = ("arm", "camera", "ft", "tactile", "hand", "recycler")
 
 
 class CellConfig(StrictModel):
     """One robot cell: which implementation, and each device's settings."""
 
-    kind: Literal["sim"] = "sim"
-    """Cell implementation: sim (a real cell is added later)."""
+    kind: Literal["sim", "real", "fake"] = "sim"
+    """Cell implementation: sim (simulated devices), real (drivers), fake (drivers against protocol fakes)."""
     sim: SimConfig = Field(default_factory=SimConfig)
-    """Simulated world: material, stack, noise, faults (used when kind is sim)."""
-    arm: ArmConfig = Field(default_factory=ArmConfig)
+    """Simulated world: material, stack, noise, faults (kind sim, and the world behind kind fake)."""
+    arm: AnyArmConfig = Field(default_factory=ArmConfig)
     """Arm driver, workspace box and home pose."""
-    camera: CameraConfig = Field(default_factory=CameraConfig)
+    camera: AnyCameraConfig = Field(default_factory=CameraConfig)
     """Wrist RGB-D camera driver and intrinsics."""
-    ft: ForceTorqueConfig = Field(default_factory=ForceTorqueConfig)
+    ft: AnyForceTorqueConfig = Field(default_factory=ForceTorqueConfig)
     """Wrist F/T sensor driver."""
-    tactile: TactileConfig = Field(default_factory=TactileConfig)
+    tactile: AnyTactileConfig = Field(default_factory=TactileConfig)
     """Fingertip tactile sensor driver (both fingers)."""
-    hand: HandConfig = Field(default_factory=HandConfig)
+    hand: AnyHandConfig = Field(default_factory=HandConfig)
     """Pneumatic valve driver."""
-    recycler: RecyclerConfig = Field(default_factory=RecyclerConfig)
+    recycler: AnyRecyclerConfig = Field(default_factory=RecyclerConfig)
     """Stack recycling mechanism driver."""
     hand_eye: tuple[tuple[float, float, float, float], ...] | None = None
     """4x4 camera -> world calibration, row-major; None uses the sim camera's own placement."""
+    calibration: HandEyeCalibration | None = None
+    """Wrist camera to flange (written by `ltdom calibrate hand-eye`); a real cell derives hand_eye from it."""
+    watchdog: WatchdogConfig = Field(default_factory=WatchdogConfig)
+    """Force and workspace limits enforced during every motion of a real (or fake) cell."""
+    scene: SceneConfig = Field(default_factory=SceneConfig)
+    """The stack in a real cell (a sim cell takes it from the world)."""
+
+    @model_validator(mode="after")
+    def _kinds(self) -> CellConfig:
+        kinds = {name: getattr(self, name).kind for name in DEVICES}
+        if self.kind == "sim":
+            real = [f"{n}={k}" for n, k in kinds.items() if k != "sim"]
+            if real:
+                raise ValueError(f"a sim cell needs sim devices, got {', '.join(real)}; use kind: real")
+        if self.kind == "real":
+            sim = [n for n, k in kinds.items() if k == "sim" and n != "recycler"]
+            if sim:
+                raise ValueError(f"a real cell needs a real driver for {', '.join(sim)}")
+            if kinds["recycler"] == "sim":
+                raise ValueError("a real cell needs recycler kind manual (or a real mechanism)")
+            if (
+                self.hand.kind == "ur_valves"
+                and self.arm.kind != "ur5"
+                and getattr(self.hand, "host", None) is None
+            ):
+                raise ValueError("hand kind ur_valves needs hand.host unless the arm is a ur5")
+            if self.hand_eye is None and self.calibration is None:
+                raise ValueError("a real cell needs calibration (ltdom calibrate hand-eye) or hand_eye")
+        if self.hand_eye is not None and np.array(self.hand_eye).shape != (4, 4):
+            raise ValueError("hand_eye must be 4 rows of 4 numbers")
+        return self
+
+
+@dataclass
+class Injections:
+    """Stand-ins handed to the real drivers instead of the libraries they would open (used by fakes)."""
+
+    ur_backend: URBackend | None = None
+    camera_stream: FrameStream | None = None
+    tactile_capture: dict[str, Capture] = field(default_factory=dict)
+    world: SimWorld | None = None
+    scene: SceneSource | None = None
+    recycler: Recycler | None = None
+    hand_eye: np.ndarray | None = None
+
+
+def _close_all(devices: list[object]) -> None:
+    for dev in reversed(devices):
+        try:
+            if isinstance(dev, Hand):
+                dev.deflate("both")
+            dev.close()  # type: ignore[attr-defined]
+        except Exception:
+            log.exception("closing %s after a failed build", type(dev).__name__)
+
+
+def real_hand_eye(cfg: CellConfig) -> np.ndarray:
+    """Camera -> world at the home pose: given directly, or from the wrist camera's hand-eye calibration."""
+    if cfg.hand_eye is not None:
+        return np.array(cfg.hand_eye, dtype=np.float64)
+    if cfg.calibration is None or not isinstance(cfg.arm, UR5Config):
+        raise ValueError(
+            "hand_eye needs a calibration and a ur5 arm (whose TCP offset links flange and fingertip)"
+        )
+    home = pose_to_matrix(cfg.arm.home_pose())
+    return camera_to_world_at(home, cfg.arm.tcp_offset, cfg.calibration.matrix())
+
+
+def assemble(
+    cfg: CellConfig, cell_id: str, inject: Injections, steps: Callable[[str, object], None] | None = None
+) -> Cell:
+    """Open every real device in order (arm first: the valves may share its IO), closing them all on failure.
+
+    steps(name, device) is told about each device as it comes up (used by `ltdom cell check`).
+    """
+    built: list[object] = []
+
+    def up(name: str, make: Callable[[], object]) -> object:
+        dev = make()
+        built.append(dev)
+        if steps is not None:
+            steps(name, dev)
+        return dev
+
+    try:
+        world = inject.world
+        arm: Arm = up("arm", lambda: make_arm(cfg.arm, world, inject.ur_backend))  # type: ignore[assignment]
+        io = None
+        if isinstance(cfg.hand, ValveHandConfig) and cfg.hand.host is None:
+            share = getattr(arm, "io_interface", None)
+            if share is None:
+                raise ValueError("hand kind ur_valves without hand.host needs a ur5 arm to share its RTDE IO")
+            io = share()
+        hand: Hand = up("hand", lambda: make_hand(cfg.hand, world, io, inject.ur_backend))  # type: ignore[assignment]
+        ft: ForceTorque = up("ft", lambda: make_ft(cfg.ft, world))  # type: ignore[assignment]
+        camera: Camera = up("camera", lambda: make_camera(cfg.camera, world, inject.camera_stream))  # type: ignore[assignment]
+
+        def tactile(finger: Finger) -> Tactile:
+            def is_open() -> bool:
+                s = hand.state()
+                return not (s.index_inflated if finger == "index" else s.thumb_inflated)
+
+            return make_tactile(cfg.tactile, world, finger, inject.tactile_capture.get(finger), is_open)
+
+        t_index: Tactile = up("tactile_index", lambda: tactile("index"))  # type: ignore[assignment]
+        t_thumb: Tactile = up("tactile_thumb", lambda: tactile("thumb"))  # type: ignore[assignment]
+        scene: SceneSource = inject.scene if inject.scene is not None else StaticScene(cfg.scene)
+        recycler = inject.recycler
+        if recycler is None:
+            restacked = getattr(scene, "restacked", None)
+            recycler = make_recycler(cfg.recycler, world, restacked)
+        built.append(recycler)
+        guarded = GuardedArm(arm, ft, hand, cfg.arm, cfg.watchdog)
+        hand_eye = inject.hand_eye if inject.hand_eye is not None else real_hand_eye(cfg)
+    except BaseException:
+        _close_all(built)
+        raise
+    return Cell(
+        cell_id=cell_id,
+        arm=guarded,
+        camera=camera,
+        ft=ft,
+        tactile_index=t_index,
+        tactile_thumb=t_thumb,
+        hand=hand,
+        recycler=recycler,
+        hand_eye=hand_eye,
+        scene_source=scene,
+    )
 
 
 def build_cell(cfg: CellConfig, cell_id: str) -> Cell:
@@ -52,6 +205,8 @@ def build_cell(cfg: CellConfig, cell_id: str) -> Cell:
     if cfg.kind == "sim":
         from hardware.sim.world import SimWorld
 
+        if not isinstance(cfg.camera, CameraConfig):
+            raise ValueError("a sim cell needs a sim camera")
         world = SimWorld(
             cfg.sim, f"{cell_id}-{cfg.sim.material}"[:32], cfg.camera.intrinsics(), cfg.arm.home_pose()
         )
@@ -70,4 +225,10 @@ def build_cell(cfg: CellConfig, cell_id: str) -> Cell:
             hand_eye=hand_eye,
             scene_source=world,
         )
+    if cfg.kind == "real":
+        return assemble(cfg, cell_id, Injections())
+    if cfg.kind == "fake":
+        from hardware.fakes.rig import build_fake_cell
+
+        return build_fake_cell(cfg, cell_id)
     raise ValueError(f"unknown cell kind {cfg.kind!r}")

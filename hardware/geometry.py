@@ -113,4 +113,8 @@ def rotation_error_deg(a: np.ndarray, b: np.ndarray) -> float:
 def is_rotation(r: np.ndarray, tol: float = 1e-3) -> bool:
     """Orthonormal with determinant +1, within tol."""
     m = np.asarray(r, dtype=np.float64)
-    return m.shape == (3, 3) and bool(np.allclose(m @ m.T, np.eye(3), atol=tol)) and abs(np.linalg.det(m) - 1) < tol
+    return (
+        m.shape == (3, 3)
+        and bool(np.allclose(m @ m.T, np.eye(3), atol=tol))
+        and abs(np.linalg.det(m) - 1) < tol
+    )

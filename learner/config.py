@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, field_validator
 
 from shared.config import SACConfig, StrictModel, ZenohConfig
 
@@ -18,6 +18,8 @@ class LearnerConfig(StrictModel):
     """Directory of the episode store (episodes.sqlite) and checkpoints."""
     sac: SACConfig = Field(default_factory=SACConfig)
     """SAC hyperparameters (paper Table S2)."""
+    variant: str = "ours"
+    """Policy variant: ours, OV, NT, NF, SL, NA or PB (paper S8); the actors must run the same one."""
     publish_every_updates: int = Field(15, ge=1)
     """Publish new PolicyParams after this many gradient updates."""
     checkpoint_every_episodes: int = Field(50, ge=1)
@@ -42,3 +44,10 @@ class LearnerConfig(StrictModel):
     """Port of the HTTP status and control API; 0 or null disables it."""
     api_token: SecretStr | None = None
     """Bearer token that mutating HTTP endpoints require; the LTDOM_API_TOKEN environment variable overrides it."""
+
+    @field_validator("variant")
+    @classmethod
+    def _variant(cls, v: str) -> str:
+        from shared.networks import parse_variant
+
+        return parse_variant(v).value

@@ -6,8 +6,7 @@ Every mutating endpoint needs ``Authorization: Bearer <token>`` (LTDOM_API_TOKEN
 a configured token mutations are refused and the API does not listen beyond loopback. OpenAPI docs: /docs.
 """
 
-from __future__ import annotations
-
+# no `from __future__ import annotations`: FastAPI resolves the endpoint annotations built inside build_app
 import ipaddress
 import logging
 import os
@@ -112,7 +111,7 @@ class LabelBody(Body):
 class LearnerCollector:
     """Prometheus metrics computed at scrape time from the learner's counters and the store."""
 
-    def __init__(self, api: Api) -> None:
+    def __init__(self, api: "Api") -> None:
         self.api = api
 
     def collect(self) -> Iterator[Metric]:
@@ -224,7 +223,7 @@ def row_json(r: EpisodeRow) -> dict[str, Any]:
 class Api:
     """What the endpoints read and call: the learner, a read-only store, the token."""
 
-    def __init__(self, learner: Learner, token: str | None) -> None:
+    def __init__(self, learner: "Learner", token: str | None) -> None:
         self.learner = learner
         self.token = token
         self._reader: EpisodeStore | None = None
@@ -517,7 +516,7 @@ class ApiServer:
             log.exception("HTTP API stopped")
 
     @classmethod
-    def for_learner(cls, learner: Learner) -> ApiServer | None:
+    def for_learner(cls, learner: "Learner") -> "ApiServer | None":
         """Start the API the config asks for; a port that cannot be bound is logged and the learner goes on."""
         cfg = learner.cfg
         if not api_enabled(cfg) or cfg.http_port is None:

@@ -38,7 +38,6 @@ from shared.messages import (
     decode,
     encode,
 )
-from shared.policy import VARIANT
 from shared.viz import Recorder, blueprint
 from shared.zenoh_session import open_session
 
@@ -87,9 +86,9 @@ class Learner:
         self.started_at = time.time()
         self.store = EpisodeStore(cfg.data_dir / "episodes.sqlite")
         self.ckpt_dir = cfg.data_dir / "checkpoints"
-        loaded = DualSAC.load(cfg.sac, self.ckpt_dir)
+        loaded = DualSAC.load(cfg.sac, self.ckpt_dir, cfg.variant)
         if loaded is None:
-            self.sac = DualSAC(cfg.sac)
+            self.sac = DualSAC(cfg.sac, cfg.variant)
             log.info("no checkpoint: starting from fresh networks")
         else:
             self.sac, meta = loaded
@@ -152,7 +151,7 @@ class Learner:
         params = PolicyParams.build(
             version,
             self.sac.actor_arrays(),
-            variant=VARIANT,
+            variant=self.sac.wire_variant,
             updates=self.sac.updates,
             created_at=time.time(),
         )

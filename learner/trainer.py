@@ -41,6 +41,7 @@ from shared.networks import (
     critic_extractor,
     parse_variant,
     policy_kwargs,
+    wire_variant,
 )
 from shared.policy import LOG_STD_MAX, LOG_STD_MIN, PlaceholderEnv, action_spaces, build_policies
 from shared.policy import actor_arrays as _actor_arrays
@@ -51,6 +52,15 @@ STATE_FILE = "dual.pt"
 SENSORS = ("vis", "ind", "thu", "pro")
 _TANH_EPS = 1e-6  # SB3 TanhBijector epsilon
 _HALF_LOG_2PI = 0.5 * math.log(2 * math.pi)
+
+
+def squashed_sample(
+    mean: torch.Tensor, log_std: torch.Tensor, eps: torch.Tensor
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """SB3's squashed diagonal Gaussian: action tanh(mean + std * eps) and its log-probability (B,)."""
+    a = torch.tanh(mean + log_std.exp() * eps)
+    lp = (-0.5 * eps.square() - log_std - _HALF_LOG_2PI).sum(1)
+    return a, lp - torch.log(1.0 - a.square() + _TANH_EPS).sum(1)
 
 
 class ReplayStore:
@@ -138,6 +148,11 @@ class DualSAC:
         return self._updates
 
     @property
+    def wire_variant(self) -> str:
+        """The ``PolicyParams.variant`` tag of these networks."""
+        return wire_variant(self.variant)
+
+    @property
     def buffer_size(self) -> int:
         return self.buffer.size
 
@@ -145,7 +160,12 @@ class DualSAC:
         """Add both transitions of a rewarded episode; returns their replay position (the same for both)."""
         if not math.isfinite(reward):
             raise ValueError(f"reward must be finite, got {reward!r}")
-        return self.buffer.add(ep, reward)
+        pos = self.buffer.add(ep, reward)
+        sensed = {k: torch.from_numpy(getattr(ep.outer_obs, k))[None] for k in SENSORS}
+        for ext in {id(self.actor_ext): self.actor_ext, id(self.critic_ext): self.critic_ext}.values():
+            if ext.norm is not None:
+                ext.norm.update(sensed)
+        return pos
 
     def set_reward(self, pos: int, reward: float, episode_id: str | None = None) -> None:
         """Rewrite the reward stored at ``pos`` for both loops (a person's label).
@@ -212,18 +232,20 @@ class DualSAC:
             actor = self.policies[loop].actor
             latent = actor.latent_pi(fa[j * b : (j + 1) * b])
             mean = actor.mu(latent)
-            log_std = actor.log_std(latent).clamp(LOG_STD_MIN, LOG_STD_MAX)
+            log_std_layer = actor.log_std  # a Linear without gSDE, as here
+            assert isinstance(log_std_layer, nn.Linear)
+            log_std = log_std_layer(latent).clamp(LOG_STD_MIN, LOG_STD_MAX)
             eps = torch.randn(mean.shape, generator=self.generator)
-            a = torch.tanh(mean + log_std.exp() * eps)
-            lp = (-0.5 * eps.square() - log_std - _HALF_LOG_2PI).sum(1)
-            lp = lp - torch.log(1.0 - a.square() + _TANH_EPS).sum(1)
+            a, lp = squashed_sample(mean, log_std, eps)
             pi[loop] = a
             logp.append(lp)
         logp_t = torch.stack(logp)  # (L, B)
 
         # entropy coefficients (SB3 uses the pre-step value in the actor loss)
         alpha = self.log_alpha.detach().exp()
-        alpha_loss = -(self.log_alpha[:, None] * (logp_t + self.target_entropy[:, None]).detach()).mean(1).sum()
+        alpha_loss = (
+            -(self.log_alpha[:, None] * (logp_t + self.target_entropy[:, None]).detach()).mean(1).sum()
+        )
         self.alpha_opt.zero_grad(set_to_none=True)
         alpha_loss.backward()
         self.alpha_opt.step()
@@ -331,6 +353,7 @@ class DualSAC:
                 if k.startswith("critic_target."):
                     sd[k] = sd["critic." + k.removeprefix("critic_target.")]
             model.policy.load_state_dict(sd)
+            assert model.log_ent_coef is not None  # "auto" entropy coefficient
             with torch.no_grad():
                 model.log_ent_coef.fill_(float(self.log_alpha[j]))
             model.buffer_size = c.buffer_size
@@ -352,7 +375,7 @@ class DualSAC:
         tmp.mkdir()
         torch.save(self.state(), tmp / STATE_FILE)
         self.export_sb3(tmp)
-        meta = {"updates": self.updates, "variant": self.variant.value, **extra}
+        meta = {"updates": self.updates, "variant": self.variant.value, "sac": self.cfg.model_dump(), **extra}
         (tmp / "meta.json").write_text(json.dumps(meta))
         for f in tmp.iterdir():
             _fsync_file(f)

@@ -10,13 +10,29 @@ from typing import Annotated
 import typer
 from rich.console import Console
 
+from ltdom.commands.cell import app as cell_app
+from ltdom.commands.cell import calibrate_app
+from ltdom.commands.eval import bench_learner, bench_learning, eval_command
 from ltdom.commands.faults import faults as faults_command
+from ltdom.commands.reward import app as reward_app
 from ltdom.commands.router import router as router_command
+from ltdom.commands.slip import app as slip_app
+from ltdom.commands.slip import bench_slip
+from ltdom.commands.sim import app as sim_app
 from ltdom.commands.status import status as status_command
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="ltdom: learning to singulate one layer.")
 bench_app = typer.Typer(no_args_is_help=True, help="Benchmarks that write JSON figures.")
 app.add_typer(bench_app, name="bench")
+app.add_typer(slip_app, name="slip")
+app.add_typer(sim_app, name="sim")
+app.add_typer(reward_app, name="reward")
+app.add_typer(cell_app, name="cell")
+app.add_typer(calibrate_app, name="calibrate")
+bench_app.command("slip")(bench_slip)
+bench_app.command("learning")(bench_learning)
+bench_app.command("learner")(bench_learner)
+app.command("eval")(eval_command)
 
 ConfigOpt = Annotated[Path | None, typer.Option("--config", "-c", help="YAML or JSON config file.")]
 
@@ -39,16 +55,6 @@ def actor(config: ConfigOpt = None) -> None:
     from ltdom.runner import serve
 
     serve("actor", ActorConfig, config, main)
-
-
-@app.command()
-def reward(config: ConfigOpt = None) -> None:
-    """Run the reward/reset service."""
-    from ltdom.runner import serve
-    from reward.config import RewardConfig
-    from reward.service import main
-
-    serve("reward", RewardConfig, config, main)
 
 
 @app.command()

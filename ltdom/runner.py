@@ -26,7 +26,6 @@ def setup_logging(name: str) -> None:
 def serve(name: str, cls: type[M], config: Path | None, main: Callable[[M, threading.Event], None]) -> None:
     """Load and validate the config, install SIGTERM/SIGINT handlers and run ``main`` until stopped."""
     setup_logging(name)
-    os.environ.setdefault("RERUN_TELEMETRY_DISABLED", "1")
     try:
         cfg = load_config(cls, config)
     except ConfigError as exc:

@@ -22,6 +22,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
+from reward.sim_stacks import reward_summary
 from shared import keys
 from shared.codec import WireError
 from shared.config import ZenohConfig
@@ -154,6 +155,7 @@ class Fleet:
             "reward": {
                 "zenoh": {"listen": [self.ep("reward")], "connect": []},
                 "db_path": str(data / "reward" / "registry.sqlite"),
+                "import_stacks": [str(self.dir / "stacks.yaml")],  # every sim cell's stack, written by spawn()
             },
         }
         for i, cid in enumerate(self.ids):
@@ -175,15 +177,19 @@ class Fleet:
         return out
 
     def spawn(self) -> None:
-        for name, cfg in self.configs().items():
+        from reward.sim_stacks import write_stacks_file
+
+        cfgs = self.configs()
+        write_stacks_file(self.dir / "stacks.yaml", {c: cfgs[f"cell-{c}"].get("hardware") for c in self.ids})
+        for name, cfg in cfgs.items():
             path = self.dir / f"{name}.json"
             path.write_text(json.dumps(cfg, indent=2))
             self.spawn_one(name)
 
     def command(self, name: str) -> list[str]:
         """The command line that runs one of the fleet's services from its config file."""
-        service = "actor" if name.startswith("cell-") else name
-        return [sys.executable, "-m", "ltdom", service, "--config", str(self.dir / f"{name}.json")]
+        service = ["actor"] if name.startswith("cell-") else ["reward", "serve"] if name == "reward" else [name]
+        return [sys.executable, "-m", "ltdom", *service, "--config", str(self.dir / f"{name}.json")]
 
     def spawn_one(self, name: str) -> None:
         """Start (or restart) one service; its log is appended to, so restarts keep their history."""
@@ -276,6 +282,7 @@ def summarize(run_dir: Path, ids: list[str]) -> dict[str, Any]:
         "success_rate": (sum(rewards) / len(rewards)) if rewards else None,
         "run_dir": str(run_dir),
         "recordings": sorted(str(p) for p in run_dir.glob("*.rrd")),
+        "reward": reward_summary(data / "reward" / "registry.sqlite", ids),
     }
 
 
@@ -412,6 +419,14 @@ def print_summary(summary: dict[str, Any], console: Console) -> None:
         f"{summary['duplicates_dropped']}  final params v{summary['param_version']}  success (last 100) "
         f"{'-' if sr is None else f'{sr:.0%}'}  in {summary['wall_s']} s"
     )
+    rw = summary.get("reward") or {}
+    if rw:
+        console.print(
+            "stack resets "
+            + "  ".join(f"{c}:{rw['resets'][c]}/{rw['resets_sent'][c]}" for c in summary["cells"])
+            + f" (confirmed/sent)  rewards unknown {sum(rw['unknown'].values())}/{sum(rw['judged'].values())}"
+            f"  disagreements with the sim {rw['disagreements']}  read {rw['mean_read_ms']} ms"
+        )
     if summary.get("failure"):
         console.print(f"[red]failure: {summary['failure']}[/]")
     recs = summary["recordings"]

@@ -51,7 +51,9 @@ class Frame:
     kind: LayerKind
     material: str
     tilt_deg: float
-    region: tuple[float, float, float, float] | None  # the layout's region (normalised x0, y0, x1, y1), if any
+    region: (
+        tuple[float, float, float, float] | None
+    )  # the layout's region (normalised x0, y0, x1, y1), if any
 
 
 @lru_cache(maxsize=1)
@@ -109,7 +111,9 @@ class _Pen:
     def _pil_size(self, height_px: float) -> int:
         return max(6, round(height_px / 0.72))
 
-    def draw(self, img: np.ndarray, text: str, x: int, y_base: int, height_px: float, ink: tuple[int, ...]) -> None:
+    def draw(
+        self, img: np.ndarray, text: str, x: int, y_base: int, height_px: float, ink: tuple[int, ...]
+    ) -> None:
         """Draw ``text`` with its baseline at ``y_base``."""
         if self.hershey is not None:
             cv2.putText(
@@ -134,7 +138,9 @@ class _Pen:
             return
         patch = Image.fromarray(img[y0:y1, x0:x1])
         d = ImageDraw.Draw(patch)
-        d.text((x - x0, y_base - y0), text, font=font, fill=tuple(ink), anchor="ls", stroke_width=int(self.bold))
+        d.text(
+            (x - x0, y_base - y0), text, font=font, fill=tuple(ink), anchor="ls", stroke_width=int(self.bold)
+        )
         img[y0:y1, x0:x1] = np.asarray(patch)
 
 
@@ -230,7 +236,11 @@ def fabric_canvas(
 
 
 def _homography(
-    rng: np.random.Generator, tilt_deg: float, scale: float, src_centre: tuple[float, float], dst: tuple[float, float]
+    rng: np.random.Generator,
+    tilt_deg: float,
+    scale: float,
+    src_centre: tuple[float, float],
+    dst: tuple[float, float],
 ) -> np.ndarray:
     """Canvas -> frame: the layer plane tilted by ``tilt_deg`` about a random in-plane axis, seen by a pinhole."""
     f = 600.0
@@ -268,7 +278,7 @@ def _occlude(img: np.ndarray, rng: np.random.Generator, keep: tuple[float, float
             break
     else:
         return
-    shadow = np.zeros((h, w), np.float32)
+    shadow: np.ndarray = np.zeros((h, w), np.float32)
     cv2.fillPoly(shadow, [pts + np.array([12, 12])], 1.0)
     shadow = cv2.GaussianBlur(shadow, (0, 0), 9)
     img[:] = np.clip(img * (1.0 - 0.35 * shadow[..., None]), 0, 255).astype(np.uint8)
@@ -284,7 +294,7 @@ def _occlude(img: np.ndarray, rng: np.random.Generator, keep: tuple[float, float
 def degrade(img: np.ndarray, rng: np.random.Generator, glare: float) -> np.ndarray:
     """Uneven light, specular glare, defocus or motion blur, sensor noise and JPEG compression."""
     h, w = img.shape[:2]
-    out = img.astype(np.float32)
+    out: np.ndarray = img.astype(np.float32)
     gx = np.linspace(-1, 1, w)[None, :] * float(rng.uniform(-0.25, 0.25))
     gy = np.linspace(-1, 1, h)[:, None] * float(rng.uniform(-0.25, 0.25))
     out *= (1.0 + gx + gy)[..., None] * float(rng.uniform(0.75, 1.15))
@@ -300,18 +310,21 @@ def degrade(img: np.ndarray, rng: np.random.Generator, glare: float) -> np.ndarr
         out = cv2.GaussianBlur(out, (0, 0), float(rng.uniform(0.3, 1.3)))
     elif r < 0.7:
         k = int(rng.integers(3, 7))
-        kern = np.zeros((k, k), np.float32)
+        kern: np.ndarray = np.zeros((k, k), np.float32)
         kern[k // 2, :] = 1.0 / k
         m = cv2.getRotationMatrix2D((k / 2 - 0.5, k / 2 - 0.5), float(rng.uniform(0, 180)), 1.0)
         kern = cv2.warpAffine(kern, m, (k, k))
-        out = cv2.filter2D(out, -1, kern / max(float(kern.sum()), 1e-6))
+        out = cv2.filter2D(out, -1, (kern / max(float(kern.sum()), 1e-6)).astype(np.float32))
     out += rng.normal(0.0, float(rng.uniform(1.5, 7.0)), out.shape).astype(np.float32)
     out8 = np.clip(out, 0, 255).astype(np.uint8)
     ok, jpg = cv2.imencode(".jpg", out8, [cv2.IMWRITE_JPEG_QUALITY, int(rng.integers(55, 95))])
-    return cv2.imdecode(jpg, cv2.IMREAD_COLOR) if ok else out8
+    decoded = cv2.imdecode(jpg, cv2.IMREAD_COLOR) if ok else None
+    return out8 if decoded is None else np.asarray(decoded)
 
 
-def _paper(material: str, rng: np.random.Generator) -> tuple[tuple[int, int, int], tuple[int, int, int], float]:
+def _paper(
+    material: str, rng: np.random.Generator
+) -> tuple[tuple[int, int, int], tuple[int, int, int], float]:
     """Paper colour, ink colour and glare strength of a paper-like material."""
     if material == "book":
         base = (int(rng.integers(200, 230)), int(rng.integers(225, 245)), int(rng.integers(235, 252)))
@@ -369,7 +382,13 @@ def render_frame(
         paper, ink, glare = _paper(material, rng)
         digit_px = float(rng.uniform(16.0, 28.0))
         canvas, centre = page_canvas(
-            identity, rng, layout=layout, paper_bgr=paper, ink_bgr=ink, digit_px=digit_px, distractors=distractors
+            identity,
+            rng,
+            layout=layout,
+            paper_bgr=paper,
+            ink_bgr=ink,
+            digit_px=digit_px,
+            distractors=distractors,
         )
         scale = float(rng.uniform(0.9, 1.3))
         keep_r = 3.0 * digit_px * scale

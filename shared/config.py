@@ -155,7 +155,7 @@ class SACConfig(StrictModel):
     """Minibatch size."""
     gamma: float = Field(0.99, ge=0, le=1)
     """Discount factor (episodes have length one, so it only matters for bootstrapping conventions)."""
-    net_arch: list[int] = Field(default_factory=lambda: [64, 64])
-    """Hidden layers of the actor and critic MLP heads."""
+    net_arch: list[int] = Field(default_factory=lambda: [64])
+    """Hidden layers of the actor and critic MLP heads (S7: {64, 1} outer, {64, 4} inner = one of 64)."""
     seed: int = 0
     """Seed for network initialisation and sampling."""

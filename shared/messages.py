@@ -570,6 +570,7 @@ class RewardRequest(Message):
     stack_layers: int
     reported_layers: int | None = None  # what a simulated cell knows; real cells send None
     image: np.ndarray | None = field(default=None)  # post-grasp colour (H, W, 3) uint8
+    purpose: str | None = None  # None: judge an episode; "reset_check": is the first layer back on top?
 
     def body(self) -> dict[str, Any]:
         return {
@@ -581,6 +582,7 @@ class RewardRequest(Message):
             "stack_layers": self.stack_layers,
             "reported_layers": self.reported_layers,
             "image": None if self.image is None else codec.pack_array(self.image),
+            "purpose": self.purpose,
         }
 
     @classmethod
@@ -597,7 +599,21 @@ class RewardRequest(Message):
                 require(obj, "reported_layers"), integer, "reported_layers", lo=0, hi=10_000
             ),
             image=None if img is None else codec.unpack_array(img, "image", dtype="uint8", shape=(-1, -1, 3)),
+            purpose=_purpose(obj.get("purpose")),
         )
+
+
+REWARD_PURPOSES = ("reset_check",)
+
+
+def _purpose(value: Any) -> str | None:
+    """RewardRequest.purpose: absent or null (judge an episode) or one of REWARD_PURPOSES."""
+    if value is None:
+        return None
+    p = text(value, "purpose", max_len=32)
+    if p not in REWARD_PURPOSES:
+        raise WireError("bad_field", f"purpose: {p!r} not one of {list(REWARD_PURPOSES)} or null")
+    return p
 
 
 @dataclass(frozen=True)

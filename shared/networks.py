@@ -152,6 +152,62 @@ class CrossAttention(nn.Module):
         return q
 
 
+class RunningNorm(nn.Module):
+    """Per-channel running mean and variance of each sensor, applied as (x - mean) / std clipped to +-10.
+
+    The senses differ by three orders of magnitude (depth crop in mm, fingertip fields of ~0.05, torques of
+    ~0.005 N m), as in SB3's VecNormalize the inputs are standardised. The statistics are buffers: the
+    learner updates them from the episodes it stores and they travel with the weights, so an actor
+    normalises exactly as the learner does. Before any update the transform is the identity.
+    """
+
+    CLIP = 10.0
+
+    def __init__(self, channels: dict[str, int]) -> None:
+        super().__init__()
+        self.keys = tuple(channels)
+        for k, c in channels.items():
+            self.register_buffer(f"{k}_mean", torch.zeros(c))
+            self.register_buffer(f"{k}_var", torch.ones(c))
+        self.count: torch.Tensor
+        self.register_buffer("count", torch.zeros((), dtype=torch.float64))
+
+    def _stats(self, key: str) -> tuple[torch.Tensor, torch.Tensor]:
+        return getattr(self, f"{key}_mean"), getattr(self, f"{key}_var")
+
+    @torch.no_grad()
+    def update(self, batch: dict[str, torch.Tensor]) -> None:
+        """Fold a batch of observations (B, C, ...) into the statistics (Chan et al. parallel update)."""
+        n_new = None
+        for k in self.keys:
+            x = batch[k].double()
+            x = x.transpose(0, 1).reshape(x.shape[1], -1)  # (C, samples)
+            mean, var = self._stats(k)
+            n_b = x.shape[1]
+            m_b, v_b = x.mean(1), x.var(1, unbiased=False)
+            per_sample = n_b // batch[k].shape[0]
+            n_a = float(self.count) * per_sample
+            tot = n_a + n_b
+            delta = m_b - mean.double()
+            new_mean = mean.double() + delta * n_b / tot
+            m2 = var.double() * n_a + v_b * n_b + delta.square() * n_a * n_b / tot
+            mean.copy_(new_mean)
+            var.copy_((m2 / tot).clamp_min(1e-8))
+            n_new = batch[k].shape[0]
+        if n_new is not None:
+            self.count += n_new
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        out = dict(obs)
+        for k in self.keys:
+            mean, var = self._stats(k)
+            shape = (1, -1) + (1,) * (obs[k].dim() - 2)
+            out[k] = ((obs[k] - mean.view(shape)) * torch.rsqrt(var.view(shape) + 1e-8)).clamp(
+                -self.CLIP, self.CLIP
+            )
+        return out
+
+
 class MultisensoryExtractor(BaseFeaturesExtractor):
     """Base encoders + multisensory encoder (or the NA/PB concatenation MLP) -> 64-d features.
 
@@ -159,13 +215,18 @@ class MultisensoryExtractor(BaseFeaturesExtractor):
     them with both loops' aux inputs (the outer and inner observations differ only in aux).
     """
 
-    def __init__(self, observation_space: gym.spaces.Dict, variant: str = "ours") -> None:
+    def __init__(
+        self, observation_space: gym.spaces.Dict, variant: str = "ours", normalize: bool = True
+    ) -> None:
         super().__init__(observation_space, FEATURES)
         self.variant = parse_variant(variant)
         spec = SPECS[self.variant]
         self.spec = spec
         self.sensors = spec.sensors
         shapes = {k: tuple(observation_space[k].shape or ()) for k in observation_space}
+        self.norm: RunningNorm | None = (
+            RunningNorm({k: shapes[k][0] for k in spec.sensors}) if normalize and spec.sensors else None
+        )
         self.encoders = nn.ModuleDict()
         for key in spec.sensors:
             shape = shapes[key]
@@ -191,6 +252,8 @@ class MultisensoryExtractor(BaseFeaturesExtractor):
 
     def sensor_tokens(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         """(B, S, 32): the sensor tokens in the order (vis, ind, thu, c, pro) restricted to this variant."""
+        if self.norm is not None:
+            obs = self.norm(obs)
         toks = {k: self.encoders[k](obs[k]) for k in self.sensors}
         ordered: list[torch.Tensor] = [toks[k] for k in ("vis", "ind", "thu") if k in toks]
         if self.cross is not None:
@@ -198,8 +261,8 @@ class MultisensoryExtractor(BaseFeaturesExtractor):
         if "pro" in toks:
             ordered.append(toks["pro"])
         if not ordered:
-            b = next(iter(obs.values())).shape[0]
-            return torch.zeros(b, 0, LATENT, device=self.readout[0].weight.device)
+            ref = next(iter(obs.values()))
+            return torch.zeros(ref.shape[0], 0, LATENT, device=ref.device)
         return torch.stack(ordered, dim=1)
 
     def fuse(self, sensor: torch.Tensor, aux: torch.Tensor | None) -> torch.Tensor:
@@ -213,7 +276,7 @@ class MultisensoryExtractor(BaseFeaturesExtractor):
             return self.readout(self.transformer(tokens).mean(dim=1))
         return self.readout(tokens.flatten(1))
 
-    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:  # type: ignore[override]
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         return self.fuse(self.sensor_tokens(observations), observations.get("aux"))
 
 

@@ -88,9 +88,7 @@ def actor_arrays(policies: Mapping[str, SACPolicy]) -> dict[str, np.ndarray]:
     return out
 
 
-def squashed_gaussian(
-    mean: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor | None
-) -> torch.Tensor:
+def squashed_gaussian(mean: torch.Tensor, log_std: torch.Tensor, noise: torch.Tensor | None) -> torch.Tensor:
     """tanh(mean + std * noise), SB3's SquashedDiagGaussian sample (deterministic: noise None -> tanh(mean))."""
     if noise is None:
         return torch.tanh(mean)

@@ -230,10 +230,44 @@ def learner_tab() -> rrb.Container:
     )
 
 
+def overview_tab(cells: Sequence[str]) -> rrb.Container:
+    """Every cell side by side: what it saw and felt, and how it is doing."""
+    columns = []
+    for c in cells:
+        base = f"cells/{c}"
+        columns.append(
+            rrb.Vertical(
+                rrb.Spatial2DView(origin=f"{base}/camera", name=f"{c}: colour, mask, affordance, slip"),
+                rrb.Horizontal(
+                    rrb.Spatial2DView(
+                        origin=f"{base}/tactile/index",
+                        contents=["$origin/gamma", "$origin/shear"],
+                        name=f"{c}: index",
+                    ),
+                    rrb.Spatial2DView(
+                        origin=f"{base}/tactile/thumb",
+                        contents=["$origin/gamma", "$origin/shear"],
+                        name=f"{c}: thumb",
+                    ),
+                    rrb.Spatial2DView(origin=f"{base}/vis", name=f"{c}: depth crop"),
+                ),
+                rrb.TimeSeriesView(
+                    origin=base,
+                    contents=["$origin/reward", "$origin/success_rate"],
+                    name=f"{c}: reward, success",
+                ),
+                rrb.TextLogView(origin=f"{base}/log", name=f"{c}: decisions, identity"),
+                row_shares=[3, 2, 2, 2],
+                name=f"cell {c}",
+            )
+        )
+    return rrb.Horizontal(*columns, name="fleet")
+
+
 def blueprint(cells: Sequence[str]) -> rrb.Blueprint:
-    """One tab per cell plus the learner's tab."""
+    """An overview of every cell, then one tab per cell, then the learner's tab."""
     return rrb.Blueprint(
-        rrb.Tabs(*[cell_tab(c) for c in cells], learner_tab(), active_tab=0),
+        rrb.Tabs(overview_tab(cells), *[cell_tab(c) for c in cells], learner_tab(), active_tab=0),
         rrb.TimePanel(state="collapsed"),
         collapse_panels=True,
     )
@@ -251,7 +285,8 @@ def save_blueprint(cells: Sequence[str], path: str | Path) -> Path:
 
 
 def read_rrd(paths: str | Path | Iterable[str | Path]) -> dict[str, list[dict[str, Any]]]:
-    """Every logged row per entity path (without the leading '/'): timeline values and component values.
+    """Every logged row per entity path (without the leading '/'), of every store in the files (recordings and
+    blueprints): timeline values and component values.
 
     Rows are ``{"episode": 3, "Scalars:scalars": [0.5], ...}`` in the order they were written; log_time
     is left out. For checking what a run recorded (tests, ``ltdom`` tooling), not for big files.
@@ -262,7 +297,10 @@ def read_rrd(paths: str | Path | Iterable[str | Path]) -> dict[str, list[dict[st
     items = [paths] if isinstance(paths, str | Path) else list(paths)
     out: dict[str, list[dict[str, Any]]] = {}
     for p in items:
-        for chunk in rrc.RrdReader(str(p)).stream():
+        reader = rrc.RrdReader(str(p))
+        stores = [*reader.recordings(), *reader.blueprints()]
+        chunks = (chunk for store in stores for chunk in reader.stream(store=store))
+        for chunk in chunks:
             batch = chunk.to_record_batch()
             cols: dict[str, list[Any]] = {}
             for f in batch.schema:

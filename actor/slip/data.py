@@ -38,6 +38,7 @@ import numpy as np
 from pydantic import Field
 
 from hardware.camera.base import CameraConfig, Intrinsics, RGBDFrame
+from hardware.sim.render import BACKGROUND_BGR
 from shared.config import StrictModel
 
 Kind = Literal["book", "shirt", "pancake", "bag"]
@@ -54,7 +55,6 @@ ROTATION_SYMMETRIC = {"pancake"}
 ANNOTATION_FORMAT = "ltdom-slip-annotation-v1"
 CAMERA_HEIGHT_M = 0.40
 YAW_RANGE_DEG = 30.0
-BACKGROUND_BGR = (70, 75, 80)
 
 
 # ---------------------------------------------------------------- annotation format
@@ -148,13 +148,15 @@ def save_scene(directory: Path, scene: Scene) -> Path:
     doc = AnnotationFile(
         format=ANNOTATION_FORMAT,
         scene_id=sid,
-        kind=a.kind,  # type: ignore[arg-type]
+        kind=a.kind,
         preference=a.preference,
         image=f"{sid}_color.jpg",
         mask=f"{sid}_mask.png",
         point_uv=(round(a.point_uv[0], 2), round(a.point_uv[1], 2)),
         direction_deg=round(a.direction_deg, 3),
-        point_world=None if a.point_world is None else tuple(round(c, 5) for c in a.point_world),  # type: ignore[arg-type]
+        point_world=None
+        if a.point_world is None
+        else (round(a.point_world[0], 5), round(a.point_world[1], 5), round(a.point_world[2], 5)),
         intrinsics=IntrinsicsModel(fx=k.fx, fy=k.fy, cx=k.cx, cy=k.cy, width=k.width, height=k.height),
         source=scene.source,
     )
@@ -369,7 +371,7 @@ LOOKS: dict[str, list[tuple[tuple[int, int, int], float, tuple[float, float]]]] 
     "bag": [
         ((210, 210, 205), 0.8, (0.5, 3.0)),
         ((60, 140, 60), 0.8, (0.5, 3.0)),
-        ((40, 40, 40), 0.8, (0.5, 3.0)),
+        ((170, 110, 50), 0.8, (0.5, 3.0)),
     ],
 }
 
@@ -380,8 +382,8 @@ def random_spec(kind: str, rng: np.random.Generator, intrinsics: Intrinsics | No
     cam = Camera(k)
     for _ in range(200):
         if kind == "book":
-            w = float(rng.uniform(105.0, 230.0))
-            h = float(np.clip(w * rng.uniform(0.7, 1.5), 100.0, 300.0))
+            w = float(rng.uniform(100.0, 300.0))
+            h = float(np.clip(w * rng.uniform(0.7, 1.5), 100.0, 320.0))
             size = (w, h)
         elif kind == "shirt":
             bw = float(rng.uniform(130.0, 200.0))
@@ -421,32 +423,51 @@ def _well_placed(spec: ObjectSpec, cam: Camera, k: Intrinsics, margin_px: float 
     return full > 0 and clipped / cv2.contourArea(cv2.convexHull(poly)) >= 0.45
 
 
+SIM_STACKS = (
+    "book",
+    "printer_paper",
+    "coated_paper",
+    "plastic_paper",
+    "winter_fabric",
+    "summer_fabric",
+    "towel",
+    "tshirt",
+    "bags",
+    "hybrid_fabric",
+    "pancakes",
+)
+"""Objects of the simulated cell; it draws each as a rectangular stack, so each follows the book rule."""
+
+
 def sim_book_scene(rng: np.random.Generator, seed: int) -> Scene:
-    """A book-like stack rendered by the simulated cell itself (axis-aligned; position, size, material vary)."""
+    """A rectangular stack rendered by the simulated cell itself (hardware.sim): any of its objects, small or
+    medium size, position and in-plane orientation (+-30 degrees) drawn at random; ground truth from the world."""
     from hardware.factory import CellConfig, build_cell
-    from hardware.sim.world import MATERIALS, SimConfig, SimWorld
+    from hardware.sim.stacks import STACKS
+    from hardware.sim.world import SimConfig, SimWorld
 
     k = default_intrinsics()
     cam = Camera(k)
+    names = [n for n in SIM_STACKS if n in STACKS] or list(STACKS)
     for _ in range(100):
-        w = float(rng.uniform(105.0, 230.0))
-        h = float(np.clip(w * rng.uniform(0.7, 1.5), 100.0, 300.0))
+        material = names[int(rng.integers(len(names)))]
+        size = ("small", "medium")[int(rng.integers(2))]
+        yaw = float(rng.uniform(-YAW_RANGE_DEG, YAW_RANGE_DEG))
         half_w = k.width / 2 / k.fx * cam.height
         half_h = k.height / 2 / k.fy * cam.height
         corner = (
-            float(rng.uniform(-half_w * 0.3, half_w * 0.85)),
-            float(rng.uniform(-half_h * 0.4, half_h * 0.8)),
+            float(rng.uniform(-half_w * 0.2, half_w * 0.85)),
+            float(rng.uniform(-half_h * 0.3, half_h * 0.8)),
         )
-        material = list(MATERIALS)[int(rng.integers(len(MATERIALS)))]
-        layers = int(rng.integers(5, 51))
         cfg = CellConfig(
             sim=SimConfig(
                 seed=seed,
                 material=material,
-                stack_layers=layers,
+                size=size,
                 corner_jitter_mm=0.0,
+                yaw_jitter_deg=0.0,
+                stack_yaw_deg=yaw,
                 corner_xy_m=corner,
-                stack_size_mm=(w, h),
                 camera_height_m=cam.height,
             )
         )
@@ -455,14 +476,24 @@ def sim_book_scene(rng: np.random.Generator, seed: int) -> Scene:
             if not isinstance(world, SimWorld):
                 raise RuntimeError("sim_book_scene needs a simulated cell")
             frame = cell.camera.capture()
-            x0, y0, x1, y1 = world.rect()
-            z = world.top_mm() / 1000.0
+            w, h = world.size_mm
+            centre = world.stack_to_world(-w / 2, -h / 2)
+            spec = ObjectSpec(
+                "book",
+                (w, h),
+                (float(centre[0]), float(centre[1])),
+                float(world.yaw_deg),
+                world.top_mm(),
+                (0, 0, 0),
+                0.0,
+            )
             hand_eye = cell.hand_eye
-        spec = ObjectSpec("book", (w, h), ((x0 + x1) / 2, (y0 + y1) / 2), 0.0, z * 1000.0, (0, 0, 0), 0.0)
         if not _well_placed(spec, cam, k):
             continue
         scene = render(spec, rng, k, with_image=False)
-        return Scene("", frame, scene.mask, scene.annotation, hand_eye, "sim-cell-ground-truth", spec)
+        return Scene(
+            "", frame, scene.mask, scene.annotation, hand_eye, f"sim-cell-ground-truth:{material}", spec
+        )
     raise RuntimeError("could not place a simulated stack in view")
 
 
@@ -475,10 +506,10 @@ def synthetic_scene(
     with_image: bool = True,
 ) -> Scene:
     """One random scene: a kind drawn from ``kinds``; books come from the simulated cell ``sim_share`` of the
-    time (only when images are wanted: the cell always renders)."""
+    time (the cell always renders its images; ``with_image`` only spares the shape renderer's)."""
     kind = kinds[int(rng.integers(len(kinds)))]
     pref = (preferences or {}).get(kind)
-    if kind == "book" and pref in (None, "upper_right") and with_image and rng.random() < sim_share:
+    if kind == "book" and pref in (None, "upper_right") and rng.random() < sim_share:
         return sim_book_scene(rng, seed)
     return render(random_spec(kind, rng), rng, preference=pref, with_image=with_image)
 
@@ -500,8 +531,8 @@ def augment(sample: Sample, rng: np.random.Generator) -> Sample:
         if not -85.0 <= direction <= 80.0:
             continue
         scale = float(rng.uniform(0.8, 1.25))
-        mat = cv2.getRotationMatrix2D(centre, rot, scale)
-        mat[:, 2] += rng.uniform(-0.25, 0.25, 2) * (w, h)
+        mat = np.asarray(cv2.getRotationMatrix2D(centre, rot, scale), dtype=np.float64)
+        mat[:, 2] += rng.uniform(-0.25, 0.25, 2) * np.array([w, h], dtype=np.float64)
         u, v = mat @ np.array([a.point_uv[0], a.point_uv[1], 1.0])
         if not (30 <= u < w - 30 and 30 <= v < h - 30):
             continue
@@ -533,7 +564,9 @@ def make_annotated_sets(root: Path, seed: int = 7) -> dict[str, int]:
                 p_w, d = annotate(scene.spec, "collar")
                 z = scene.spec.top_mm / 1000.0
                 uv = Camera(scene.frame.intrinsics).project(p_w[None, :], z)[0]
-                ann = Annotation("shirt", "collar", (float(uv[0]), float(uv[1])), d, (float(p_w[0]), float(p_w[1]), z))
+                ann = Annotation(
+                    "shirt", "collar", (float(uv[0]), float(uv[1])), d, (float(p_w[0]), float(p_w[1]), z)
+                )
                 save_scene(root / "collar", replace(scene, scene_id=sid, annotation=ann))
                 written["collar"] += 1
     return written

@@ -76,6 +76,7 @@ class SlipNet(nn.Module):
         self.head1 = nn.Conv2d(512, 128, 1)
         self.head2 = nn.Conv2d(128, 32, 1)
         self.head3 = nn.Conv2d(32, 1, 1)
+        assert self.head3.bias is not None
         nn.init.constant_(self.head3.bias, -4.0)  # start near "nowhere is good": the positives are rare
 
     def logits_stride8(self, x: torch.Tensor) -> torch.Tensor:
@@ -104,6 +105,7 @@ def save_weights(net: SlipNet, path: Path, meta: dict[str, str] | None = None) -
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
     save_file(tensors, str(tmp), metadata={"format": "ltdom-slipnet-v1", **(meta or {})})
+    tmp.chmod(0o644)
     tmp.replace(path)
 
 

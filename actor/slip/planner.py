@@ -91,7 +91,7 @@ class SlipPlanner:
 
     def __init__(self, net: SlipNet, segmenter: Segmenter, cfg: SlipConfig | None = None) -> None:
         self.cfg = cfg or SlipConfig()
-        self.net = net.eval().to(memory_format=torch.channels_last)
+        self.net = net.eval().to(memory_format=torch.channels_last)  # type: ignore[call-overload]
         self.segmenter = segmenter
         self._lock = threading.Lock()
         self._warps: dict[tuple[int, int], list[Warp]] = {}

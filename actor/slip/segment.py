@@ -14,7 +14,7 @@ import logging
 import sys
 import types
 from pathlib import Path
-from typing import Literal, Protocol, runtime_checkable
+from typing import Any, Literal, Protocol, runtime_checkable
 
 import cv2
 import numpy as np
@@ -173,8 +173,13 @@ class ClassicalSegmenter:
     def _grabcut(self, colour: np.ndarray, by_depth: np.ndarray, by_colour: np.ndarray) -> np.ndarray:
         h, w = by_depth.shape
         small = cv2.resize(colour, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
-        sd = cv2.resize(by_depth.astype(np.uint8), (w // 2, h // 2), interpolation=cv2.INTER_NEAREST)
-        sc = cv2.resize(by_colour.astype(np.uint8), (w // 2, h // 2), interpolation=cv2.INTER_NEAREST)
+        sd: np.ndarray = np.asarray(
+            cv2.resize(by_depth.astype(np.uint8), (w // 2, h // 2), interpolation=cv2.INTER_NEAREST), np.uint8
+        )
+        sc: np.ndarray = np.asarray(
+            cv2.resize(by_colour.astype(np.uint8), (w // 2, h // 2), interpolation=cv2.INTER_NEAREST),
+            np.uint8,
+        )
         kernel = np.ones((5, 5), np.uint8)
         both = cv2.erode(sd & sc, kernel) if (sd & sc).any() else cv2.erode(sd | sc, kernel)
         near = cv2.dilate(sd | sc, kernel, iterations=2)
@@ -185,7 +190,7 @@ class ClassicalSegmenter:
         if not (gc == cv2.GC_FGD).any() or not (gc == cv2.GC_BGD).any():
             return by_depth | by_colour  # GrabCut needs both labels; the seed is all we know
         bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
-        cv2.grabCut(small, gc, None, bgd, fgd, self.cfg.grabcut_iters, cv2.GC_INIT_WITH_MASK)
+        cv2.grabCut(small, gc, None, bgd, fgd, self.cfg.grabcut_iters, cv2.GC_INIT_WITH_MASK)  # type: ignore[call-overload]
         fg = ((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)).astype(np.uint8)
         return cv2.resize(fg, (w, h), interpolation=cv2.INTER_LINEAR) > 0
 
@@ -261,24 +266,28 @@ class SamSegmenter:
     candidate masks the one with the best predicted IoU wins.
     """
 
-    def __init__(self, cfg: SegmenterConfig) -> None:
-        if cfg.sam_checkpoint is None:
-            raise ValueError(
-                "segmenter kind sam needs sam_checkpoint (a local .pth file; nothing is downloaded)"
-            )
-        if not cfg.sam_checkpoint.is_file():
-            raise FileNotFoundError(f"Segment Anything checkpoint not found: {cfg.sam_checkpoint}")
+    def __init__(self, cfg: SegmenterConfig, model: Any = None) -> None:
+        """Load ``cfg.sam_checkpoint`` into the ``cfg.sam_model_type`` architecture, or use ``model`` (a built
+        ``segment_anything.modeling.Sam``) as it is."""
+        if model is None:
+            if cfg.sam_checkpoint is None:
+                raise ValueError(
+                    "segmenter kind sam needs sam_checkpoint (a local .pth file; nothing is downloaded)"
+                )
+            if not cfg.sam_checkpoint.is_file():
+                raise FileNotFoundError(f"Segment Anything checkpoint not found: {cfg.sam_checkpoint}")
         _torchvision_shim()
         try:
             from segment_anything import SamPredictor, sam_model_registry
         except ImportError as exc:
             raise ImportError("the sam segmenter needs the [sam] extra: pip install -e '.[sam]'") from exc
         self.cfg = cfg
-        model = sam_model_registry[cfg.sam_model_type](checkpoint=None)
-        import torch
+        if model is None:
+            import torch
 
-        state = torch.load(str(cfg.sam_checkpoint), map_location="cpu", weights_only=True)
-        model.load_state_dict(state)
+            model = sam_model_registry[cfg.sam_model_type](checkpoint=None)
+            state = torch.load(str(cfg.sam_checkpoint), map_location="cpu", weights_only=True)
+            model.load_state_dict(state)
         self.predictor = SamPredictor(model.to("cpu").eval())
         self.prompt = ClassicalSegmenter(cfg.model_copy(update={"grabcut_iters": 0}))
 

@@ -48,12 +48,12 @@ class TrainConfig(StrictModel):
     """Passes over the training set (each image is seen at two rotations per pass)."""
     batch: int = Field(8, ge=1)
     """Batch size."""
-    crop: int = Field(320, ge=64, multiple_of=32)
+    crop: int = Field(256, ge=64, multiple_of=32)
     """Side of the training window on the 640x480 network input, pixels."""
     lr: float = Field(1e-3, gt=0.0)
     """Adam learning rate (S6: 0.001)."""
-    sigma_px: float = Field(4.0, gt=0.0)
-    """Std of the target blob on the network input, pixels (4 px ~ 4.5 mm on the object)."""
+    sigma_px: float = Field(6.0, gt=0.0)
+    """Std of the target blob on the network input, pixels (6 px ~ 6.7 mm on the object)."""
     sigma_deg: float = Field(8.0, gt=0.0)
     """Std of the target's fall-off with the rotation's distance from the annotated direction."""
     positive_weight: float = Field(40.0, ge=0.0)
@@ -154,9 +154,13 @@ def training_pair(
     x0, y0 = origin
     inp = warp_mask(mask, wp, (x0, y0, crop, crop))
     gain = math.exp(-(angle_diff_deg(direction, DIRECTIONS_DEG[rotation]) ** 2) / (2 * sigma_deg**2))
-    yy, xx = np.mgrid[0:crop, 0:crop].astype(np.float32)
-    d2 = (xx - (p[0] - x0)) ** 2 + (yy - (p[1] - y0)) ** 2
-    target = gain * np.exp(-d2 / (2 * sigma_px**2)) * (inp >= 0.5)
+    # the target lives on the stride-8 grid of the logits (cell centres at 8 i + 3.5); the final x8 bilinear
+    # upsampling is linear, so fitting these logits fits the full-resolution map
+    n = crop // 8
+    c = np.arange(n, dtype=np.float32) * 8 + 3.5
+    d2 = (c[None, :] - (p[0] - x0)) ** 2 + (c[:, None] - (p[1] - y0)) ** 2
+    on = inp.reshape(n, 8, n, 8).mean(axis=(1, 3)) >= 0.25
+    target = gain * np.exp(-d2 / (2 * sigma_px**2)) * on
     return inp.astype(np.float32), target.astype(np.float32)
 
 
@@ -205,17 +209,18 @@ def train(
     net = SlipNet()
     if cfg.init is not None:
         net, _ = load_weights(cfg.init)
-    net = net.to(memory_format=torch.channels_last).train()
+    net = net.to(memory_format=torch.channels_last).train()  # type: ignore[call-overload]
     opt = torch.optim.Adam(net.parameters(), lr=cfg.lr)
-    step, trained_s = 0, 0.0
+    step, trained_s, cpu_s = 0, 0.0, 0.0
     state_path = out / "state.pt"
     if state_path.is_file():
         state = torch.load(state_path, map_location="cpu", weights_only=True)
         net.load_state_dict(state["model"])
         opt.load_state_dict(state["optimizer"])
         step, trained_s = int(state["step"]), float(state["trained_s"])
+        cpu_s = float(state.get("cpu_s", 0.0))
         log.info("resuming slip training at step %d/%d", step, total)
-    started = time.monotonic()
+    started, cpu0 = time.monotonic(), time.process_time()
     losses: list[float] = []
     logf = (out / "log.jsonl").open("a")
     stopped_early = False
@@ -231,23 +236,24 @@ def train(
             if len(idx) < cfg.batch:
                 idx = np.concatenate([idx, order[: cfg.batch - len(idx)]])
             x, y = make_batch(ts, idx, cfg, rng)
-            loss = loss_fn(net(x), y, cfg.positive_weight)
+            loss = loss_fn(net.logits_stride8(x), y, cfg.positive_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
             step += 1
-            losses.append(float(loss))
+            losses.append(float(loss.detach()))
             if on_step is not None:
-                on_step(step, total, float(loss))
+                on_step(step, total, losses[-1])
             if step % cfg.checkpoint_every == 0 or step == total:
                 elapsed = trained_s + time.monotonic() - started
-                _checkpoint(net, opt, step, elapsed, out)
+                _checkpoint(net, opt, step, elapsed, cpu_s + time.process_time() - cpu0, out)
                 logf.write(
                     json.dumps(
                         {
                             "step": step,
                             "loss": float(np.mean(losses[-cfg.checkpoint_every :])),
                             "trained_s": round(elapsed, 1),
+                            "cpu_s": round(cpu_s + time.process_time() - cpu0, 1),
                         }
                     )
                     + "\n"
@@ -256,12 +262,14 @@ def train(
     finally:
         logf.close()
     elapsed = trained_s + time.monotonic() - started
-    _checkpoint(net, opt, step, elapsed, out)
+    cpu = cpu_s + time.process_time() - cpu0
+    _checkpoint(net, opt, step, elapsed, cpu, out)
     return {
         "steps": step,
         "total_steps": total,
         "images": len(ts),
         "trained_s": round(elapsed, 1),
+        "cpu_s": round(cpu, 1),
         "finished": step >= total,
         "stopped_by_time_budget": stopped_early,
         "last_loss": float(np.mean(losses[-20:])) if losses else None,
@@ -269,13 +277,15 @@ def train(
     }
 
 
-def _checkpoint(net: SlipNet, opt: torch.optim.Optimizer, step: int, trained_s: float, out: Path) -> None:
+def _checkpoint(
+    net: SlipNet, opt: torch.optim.Optimizer, step: int, trained_s: float, cpu_s: float, out: Path
+) -> None:
     tmp = out / "state.pt.tmp"
-    torch.save(
-        {"model": net.state_dict(), "optimizer": opt.state_dict(), "step": step, "trained_s": trained_s}, tmp
-    )
+    state = {"model": net.state_dict(), "optimizer": opt.state_dict(), "step": step, "trained_s": trained_s}
+    torch.save({**state, "cpu_s": cpu_s}, tmp)
     tmp.replace(out / "state.pt")
-    save_weights(net, out / "slipnet.safetensors", {"step": str(step), "trained_s": f"{trained_s:.0f}"})
+    meta = {"step": str(step), "trained_s": f"{trained_s:.0f}", "cpu_s": f"{cpu_s:.0f}"}
+    save_weights(net, out / "slipnet.safetensors", meta)
     net.train()
 
 
@@ -327,7 +337,7 @@ def evaluate(
 
 def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
     def shares(rs: list[dict[str, Any]]) -> dict[str, Any]:
-        errs = np.array([r["err_mm"] for r in rs])
+        errs = np.minimum([r["err_mm"] for r in rs], 1000.0)  # a failed plan counts as 1 m off
         dirs = np.array([r["dir_err"] for r in rs])
         out: dict[str, Any] = {
             "scenes": len(rs),

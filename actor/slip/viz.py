@@ -51,7 +51,9 @@ def _heat(p: np.ndarray) -> np.ndarray:
     return cv2.applyColorMap(u8, cv2.COLORMAP_TURBO)
 
 
-def arrow(img: np.ndarray, u: float, v: float, direction_deg: float, length: float, colour: tuple[int, int, int]) -> None:
+def arrow(
+    img: np.ndarray, u: float, v: float, direction_deg: float, length: float, colour: tuple[int, int, int]
+) -> None:
     a = math.radians(direction_deg)
     tip = (round(u + length * math.cos(a)), round(v - length * math.sin(a)))
     cv2.arrowedLine(img, (round(u), round(v)), tip, colour, 3, tipLength=0.3)
@@ -79,7 +81,9 @@ def show_png(planner: Any, frame: RGBDFrame, out: Path, mask: np.ndarray | None 
     tiles = []
     for k, p in enumerate(ref.maps):
         t = _heat(p * (warp_mask(mask, ws[k]) >= 0.5))
-        t = cv2.addWeighted(t, 0.85, cv2.cvtColor((warp_mask(mask, ws[k]) * 80).astype(np.uint8), cv2.COLOR_GRAY2BGR), 0.5, 0)
+        t = cv2.addWeighted(
+            t, 0.85, cv2.cvtColor((warp_mask(mask, ws[k]) * 80).astype(np.uint8), cv2.COLOR_GRAY2BGR), 0.5, 0
+        )
         label = f"{DIRECTIONS_DEG[k]:+.0f} max {float(p.max()):.2f}"
         cv2.putText(t, label, (10, 40), 0, 1.2, (255, 255, 255) if k != ref.rotation else (0, 0, 255), 3)
         tiles.append(cv2.resize(t, (NET_W // 2, NET_H // 2)))

@@ -180,7 +180,9 @@ class UR5Config(ArmConfig):
     @model_validator(mode="after")
     def _limits(self) -> UR5Config:
         if not 0.0 < self.speed_m_s <= self.max_speed_m_s:
-            raise ValueError(f"speed_m_s {self.speed_m_s} must lie in (0, max_speed_m_s={self.max_speed_m_s}]")
+            raise ValueError(
+                f"speed_m_s {self.speed_m_s} must lie in (0, max_speed_m_s={self.max_speed_m_s}]"
+            )
         if not (np.array(self.workspace_min) < np.array(self.workspace_max)).all():
             raise ValueError("workspace_min must be below workspace_max on every axis")
         return self

@@ -4,14 +4,19 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from hardware.arm.base import Arm, ArmConfig
+from hardware.arm.base import Arm, ArmConfig, UR5Config
 
 if TYPE_CHECKING:
+    from hardware.arm.ur5 import URBackend
     from hardware.sim.world import SimWorld
 
 
-def make_arm(cfg: ArmConfig, world: SimWorld | None) -> Arm:
-    """Build the device; the sim needs the cell's shared SimWorld."""
+def make_arm(cfg: ArmConfig, world: SimWorld | None, backend: URBackend | None = None) -> Arm:
+    """Build the device; the sim needs the cell's shared SimWorld, a UR5 may get a ur_rtde stand-in."""
+    if isinstance(cfg, UR5Config):
+        from hardware.arm.ur5 import UR5Arm
+
+        return UR5Arm(cfg, backend)
     if cfg.kind == "sim":
         from hardware.arm.sim import SimArm
 

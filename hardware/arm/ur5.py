@@ -132,29 +132,45 @@ class URBackend(Protocol):
     def dashboard(self, host: str) -> Dashboard: ...
 
 
+def _need_ur_rtde(exc: ImportError) -> HardwareError:
+    return HardwareError(f"ur_rtde is not installed (pip install 'ltdom[hw]'): {exc}")
+
+
 class UrRtdeBackend:
     """ur_rtde itself (pip install 'ltdom[hw]'); nothing is imported until a connection is opened."""
 
     def control(self, host: str, frequency: float) -> RTDEControl:
-        import rtde_control  # type: ignore[import-not-found]
+        try:
+            import rtde_control
+        except ImportError as exc:
+            raise _need_ur_rtde(exc) from None
 
         iface: RTDEControl = rtde_control.RTDEControlInterface(host, frequency)
         return iface
 
     def receive(self, host: str, frequency: float) -> RTDEReceive:
-        import rtde_receive  # type: ignore[import-not-found]
+        try:
+            import rtde_receive
+        except ImportError as exc:
+            raise _need_ur_rtde(exc) from None
 
         iface: RTDEReceive = rtde_receive.RTDEReceiveInterface(host, frequency)
         return iface
 
     def io(self, host: str) -> RTDEIO:
-        import rtde_io  # type: ignore[import-not-found]
+        try:
+            import rtde_io
+        except ImportError as exc:
+            raise _need_ur_rtde(exc) from None
 
         iface: RTDEIO = rtde_io.RTDEIOInterface(host)
         return iface
 
     def dashboard(self, host: str) -> Dashboard:
-        import dashboard_client  # type: ignore[import-not-found]
+        try:
+            import dashboard_client
+        except ImportError as exc:
+            raise _need_ur_rtde(exc) from None
 
         iface: Dashboard = dashboard_client.DashboardClient(host)
         return iface
@@ -200,6 +216,14 @@ class UR5Arm:
         """UR TCP pose vector in the base frame -> world fingertip pose."""
         return matrix_to_pose(self._world_from_base @ ur_to_matrix(ur_pose))
 
+    def flange_in_base(self) -> np.ndarray:
+        """The flange pose in the robot base frame (4x4), as hand-eye calibration records it."""
+        try:
+            tcp = ur_to_matrix(self._r.getActualTCPPose())
+        except Exception as exc:
+            raise HardwareError(f"UR5 {self.host}: cannot read the TCP pose: {exc}") from exc
+        return tcp @ invert(ur_to_matrix(self._tcp))
+
     def io_interface(self) -> RTDEIO:
         """The controller's RTDE IO interface, opened on first use (the valve hand shares it)."""
         if self._io is None:
@@ -233,7 +257,9 @@ class UR5Arm:
             raise SafetyStop("protective_stop", f"UR5 {self.host} is in a protective stop")
         mode = int(self._r.getSafetyMode())
         if mode not in (1, 2):
-            raise SafetyStop(SAFETY_MODES.get(mode, f"safety_mode_{mode}"), f"UR5 {self.host} safety mode {mode}")
+            raise SafetyStop(
+                SAFETY_MODES.get(mode, f"safety_mode_{mode}"), f"UR5 {self.host} safety mode {mode}"
+            )
 
     def _connected(self) -> bool:
         try:
@@ -252,7 +278,9 @@ class UR5Arm:
                     self._r.reconnect()
                 if self._connected():
                     self.reconnects += 1
-                    log.warning("UR5 %s: reconnected (attempt %d); re-applying the TCP", self.host, attempt + 1)
+                    log.warning(
+                        "UR5 %s: reconnected (attempt %d); re-applying the TCP", self.host, attempt + 1
+                    )
                     self._apply_tcp()
                     return
             except Exception as exc:  # the next attempt may succeed
@@ -361,7 +389,9 @@ class UR5Arm:
             raise self._refused("moveL")
         start = self._last if self._last is not None else self.measured_pose()
         dist = float(np.linalg.norm(target.xyz - start.xyz))
-        self._move_deadline = time.monotonic() + min(self.cfg.move_timeout_s, 3.0 + 4.0 * dist / self.cfg.speed_m_s)
+        self._move_deadline = time.monotonic() + min(
+            self.cfg.move_timeout_s, 3.0 + 4.0 * dist / self.cfg.speed_m_s
+        )
         self._target = target
         self._last = None
         return target

@@ -4,14 +4,21 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from hardware.camera.base import Camera, CameraConfig
+from hardware.camera.base import Camera, CameraConfig, RealSenseConfig
 
 if TYPE_CHECKING:
+    from hardware.camera.realsense import FrameStream
     from hardware.sim.world import SimWorld
 
 
-def make_camera(cfg: CameraConfig, world: SimWorld | None) -> Camera:
-    """Build the device; the sim needs the cell's shared SimWorld."""
+def make_camera(
+    cfg: CameraConfig | RealSenseConfig, world: SimWorld | None, stream: FrameStream | None = None
+) -> Camera:
+    """Build the device; the sim needs the cell's shared SimWorld, a RealSense may get a frame stream."""
+    if isinstance(cfg, RealSenseConfig):
+        from hardware.camera.realsense import RealSenseCamera
+
+        return RealSenseCamera(cfg, stream)
     if cfg.kind == "sim":
         from hardware.camera.sim import SimCamera
 

@@ -78,6 +78,38 @@ class PipelineStream:
             log.warning("RealSense: stopping the pipeline: %s", exc)
 
 
+def align_depth_to_color(
+    depth: np.ndarray,
+    d_intr: Intrinsics,
+    c_intr: Intrinsics,
+    rot: np.ndarray,
+    trans: np.ndarray,
+    scale: float,
+) -> np.ndarray:
+    """Depth (device units) re-projected into the colour camera; the nearest point wins, holes stay 0.
+
+    rot, trans map depth-camera points into the colour camera (p_c = rot @ p_d + trans). Used only where
+    rs.align cannot run; identical geometry is passed through unchanged.
+    """
+    if d_intr == c_intr and np.allclose(rot, np.eye(3)) and np.allclose(trans, 0.0):
+        return depth
+    v, u = np.nonzero(depth)
+    z = depth[v, u].astype(np.float64) * scale
+    p = np.stack([(u - d_intr.cx) * z / d_intr.fx, (v - d_intr.cy) * z / d_intr.fy, z])
+    q = rot @ p + trans.reshape(3, 1)
+    front = q[2] > 1e-6
+    q, zq = q[:, front], q[2, front]
+    uc = np.rint(c_intr.fx * q[0] / zq + c_intr.cx).astype(np.int64)
+    vc = np.rint(c_intr.fy * q[1] / zq + c_intr.cy).astype(np.int64)
+    inside = (uc >= 0) & (uc < c_intr.width) & (vc >= 0) & (vc < c_intr.height)
+    units = np.rint(zq[inside] / scale).astype(np.int64)
+    flat = vc[inside] * c_intr.width + uc[inside]
+    out = np.full(c_intr.width * c_intr.height, np.iinfo(np.int64).max, dtype=np.int64)
+    np.minimum.at(out, flat, units)
+    out[out == np.iinfo(np.int64).max] = 0
+    return np.clip(out, 0, 65535).astype(np.uint16).reshape(c_intr.height, c_intr.width)
+
+
 def intrinsics_of(profile: Any) -> Intrinsics:
     """ltdom Intrinsics from a pyrealsense2 video stream profile (the aligned colour stream)."""
     i = profile.as_video_stream_profile().get_intrinsics()
@@ -88,7 +120,12 @@ class RealSenseCamera:
     """The Camera Protocol on an L515 (or any RealSense with depth and colour)."""
 
     def __init__(self, cfg: RealSenseConfig, stream: FrameStream | None = None) -> None:
-        import pyrealsense2 as rs
+        try:
+            import pyrealsense2 as rs
+        except ImportError as exc:  # also raised when libusb-1.0 is missing
+            raise HardwareError(
+                f"pyrealsense2 cannot be imported (pip install 'ltdom[hw]'; needs libusb-1.0): {exc}"
+            ) from None
 
         self.cfg = cfg
         self._rs = rs
@@ -100,7 +137,7 @@ class RealSenseCamera:
             self._align = rs.align(rs.stream.color)
             for _ in range(cfg.warmup_frames):
                 self._frames()
-            depth, color = self._frames()
+            _, color = self._frames()
             self.intrinsics: Intrinsics = intrinsics_of(color.get_profile())
         except BaseException:
             self._stream.close()
@@ -111,22 +148,42 @@ class RealSenseCamera:
         """Metres per depth unit, read from the device."""
         return self._scale
 
-    def _frames(self) -> tuple[Any, Any]:
-        """Aligned (depth, colour) frames of one frameset; a frameset missing either is skipped."""
+    def _frames(self) -> tuple[np.ndarray, Any]:
+        """(aligned depth in device units, colour frame) of one frameset; incomplete framesets are skipped."""
         deadline = time.monotonic() + self.cfg.timeout_s
         while True:
             left = deadline - time.monotonic()
             frames = self._stream.wait(left) if left > 0 else None
             if frames is None:
                 raise SensorTimeout(f"RealSense: no frame within {self.cfg.timeout_s} s")
-            aligned = self._align.process(frames)
-            depth, color = aligned.get_depth_frame(), aligned.get_color_frame()
-            if depth and color:
-                return depth, color
+            depth, color = frames.get_depth_frame(), frames.get_color_frame()
+            if not (depth and color):
+                continue
+            if depth.get_units() > 0:
+                aligned = self._align.process(frames)
+                depth, color = aligned.get_depth_frame(), aligned.get_color_frame()
+                if depth and color:
+                    return np.asanyarray(depth.get_data()), color
+                continue
+            # frames without depth units (software devices of SDK 2.54, librealsense #12170) defeat rs.align
+            return self._align_here(depth, color), color
+
+    def _align_here(self, depth: Any, color: Any) -> np.ndarray:
+        d_prof = depth.get_profile().as_video_stream_profile()
+        c_prof = color.get_profile().as_video_stream_profile()
+        ext = d_prof.get_extrinsics_to(c_prof)
+        return align_depth_to_color(
+            np.asanyarray(depth.get_data()),
+            intrinsics_of(d_prof),
+            intrinsics_of(c_prof),
+            np.array(ext.rotation, dtype=np.float64).reshape(3, 3).T,
+            np.array(ext.translation, dtype=np.float64),
+            self._scale,
+        )
 
     def capture(self) -> RGBDFrame:
-        depth_f, color_f = self._frames()
-        depth = np.asanyarray(depth_f.get_data()).astype(np.float32) * np.float32(self._scale)
+        raw_depth, color_f = self._frames()
+        depth = raw_depth.astype(np.float32) * np.float32(self._scale)
         color = np.asanyarray(color_f.get_data())
         fmt = color_f.get_profile().format()
         if fmt == self._rs.format.rgb8:

@@ -9,12 +9,12 @@ counts_per_force/torque exactly as the box does.
 
 from __future__ import annotations
 
-import http.server
 import select
 import socket
 import threading
 import time
 from collections.abc import Callable
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import numpy as np
 
@@ -23,9 +23,11 @@ from hardware.ft.netft import (
     CMD_START_BUFFERED,
     CMD_START_REALTIME,
     CMD_STOP,
+    FORCE_UNITS_N,
     RDT_HEADER,
     RECORD,
     REQUEST,
+    TORQUE_UNITS_NM,
 )
 
 Source = Callable[[], np.ndarray]
@@ -49,6 +51,8 @@ class FakeNetFT:
         self.counts_per_force = counts_per_force
         self.counts_per_torque = counts_per_torque
         self.rate_hz = rate_hz
+        self.force_units = force_units
+        self.torque_units = torque_units
         self.status = 0
         """Status word put into every record (e.g. error or saturation bits)."""
         self.status_source: Callable[[], int] | None = None
@@ -73,7 +77,7 @@ class FakeNetFT:
         self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._serve, name="fake-netft", daemon=True)
         self._thread.start()
-        self._http: http.server.ThreadingHTTPServer | None = None
+        self._http: ThreadingHTTPServer | None = None
         self.http_port = 0
         if http:
             self._http = self._start_http(force_units, torque_units)
@@ -85,15 +89,15 @@ class FakeNetFT:
         return (
             '<?xml version="1.0"?>\n<netft>\n'
             "<prodname>Fake Net F/T</prodname>\n"
-            f"<cfgcpf>{self.counts_per_force:g}</cfgcpf>\n<cfgcpt>{self.counts_per_torque:g}</cfgcpt>\n"
+            f"<cfgcpf>{self.counts_per_force:.12g}</cfgcpf>\n<cfgcpt>{self.counts_per_torque:.12g}</cfgcpt>\n"
             f"<scfgfu>{force_units}</scfgfu>\n<scfgtu>{torque_units}</scfgtu>\n"
             f"<comrdtrate>{self.rate_hz:g}</comrdtrate>\n</netft>\n"
         )
 
-    def _start_http(self, force_units: str, torque_units: str) -> http.server.ThreadingHTTPServer:
+    def _start_http(self, force_units: str, torque_units: str) -> ThreadingHTTPServer:
         body = self.config_xml(force_units, torque_units).encode()
 
-        class Handler(http.server.BaseHTTPRequestHandler):
+        class Handler(BaseHTTPRequestHandler):
             def do_GET(self) -> None:
                 if self.path.split("?")[0] != "/netftapi2.xml":
                     self.send_error(404)
@@ -107,15 +111,21 @@ class FakeNetFT:
             def log_message(self, format: str, *args: object) -> None:
                 pass
 
-        server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
-        threading.Thread(target=server.serve_forever, name="fake-netft-http", daemon=True).start()
+        server = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        threading.Thread(
+            target=server.serve_forever, kwargs={"poll_interval": 0.02}, name="fake-netft-http", daemon=True
+        ).start()
         return server
 
     # ------------------------------------------------------------ RDT
 
     def raw_counts(self) -> np.ndarray:
+        """The source's N and Nm as counts of the box's configured units, as the box computes them."""
         v = np.asarray(self.source(), dtype=np.float64).reshape(6)
-        scale = np.array([self.counts_per_force] * 3 + [self.counts_per_torque] * 3)
+        scale = np.array(
+            [self.counts_per_force / FORCE_UNITS_N[self.force_units]] * 3
+            + [self.counts_per_torque / TORQUE_UNITS_NM[self.torque_units]] * 3
+        )
         return np.rint(v * scale).astype(np.int64)
 
     def _handle(self, data: bytes, addr: tuple[str, int]) -> None:
@@ -172,6 +182,15 @@ class FakeNetFT:
                     self.sent += 1
                 except OSError:
                     pass
+
+    def send_raw(self, data: bytes) -> None:
+        """Send one arbitrary datagram to the streaming client (a malformed or replayed record)."""
+        if self._client is not None:
+            self._sock.sendto(data, self._client)
+
+    def record_bytes(self, sequence: int, counts: tuple[int, ...], status: int = 0) -> bytes:
+        """A well-formed RDT record with the given fields."""
+        return RECORD.pack(sequence, sequence * 4, status, *counts)
 
     def close(self) -> None:
         self._stop.set()

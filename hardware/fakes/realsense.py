@@ -11,6 +11,7 @@ numpy images into it as real SDK frames. It serves two uses:
 
 from __future__ import annotations
 
+import collections
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -19,6 +20,16 @@ from typing import Any
 import numpy as np
 
 from hardware.camera.base import Intrinsics
+
+
+def sdk_missing() -> str | None:
+    """Why pyrealsense2 cannot be used here (not installed, or libusb-1.0 missing), or None."""
+    try:
+        import pyrealsense2  # noqa: F401
+    except ImportError as exc:
+        return f"pyrealsense2 unavailable ({exc}); pip install 'ltdom[dev]' and apt-get install libusb-1.0-0"
+    return None
+
 
 Render = Callable[[], tuple[np.ndarray, np.ndarray]]
 """Returns (colour uint8 HxWx3 BGR, depth float32 HxW metres)."""
@@ -47,14 +58,19 @@ class SoftwareCamera:
         ri.fx, ri.fy, ri.ppx, ri.ppy = intrinsics.fx, intrinsics.fy, intrinsics.cx, intrinsics.cy
         ri.model = rs.distortion.none
         ri.coeffs = [0.0] * 5
-        self.depth_profile = self.depth_sensor.add_video_stream(self._stream(rs.stream.depth, 0, rs.format.z16, 2, ri))
+        self.depth_profile = self.depth_sensor.add_video_stream(
+            self._stream(rs.stream.depth, 0, rs.format.z16, 2, ri)
+        )
         self.depth_sensor.add_read_only_option(rs.option.depth_units, depth_scale)
-        self.color_profile = self.color_sensor.add_video_stream(self._stream(rs.stream.color, 1, rs.format.bgr8, 3, ri))
+        self.color_profile = self.color_sensor.add_video_stream(
+            self._stream(rs.stream.color, 1, rs.format.bgr8, 3, ri)
+        )
         ext = rs.extrinsics()
         ext.rotation = [1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0]
         ext.translation = [0.0, 0.0, 0.0]
         self.depth_profile.register_extrinsics_to(self.color_profile, ext)
         self._n = 0
+        self._alive: collections.deque[np.ndarray] = collections.deque(maxlen=32)
 
     def _stream(self, kind: Any, uid: int, fmt: Any, bpp: int, intr: Any) -> Any:
         s = self.rs.video_stream()
@@ -78,23 +94,35 @@ class SoftwareCamera:
             except RuntimeError:
                 pass
 
-    def push(self, color: np.ndarray, depth_m: np.ndarray) -> None:
-        """One synchronised pair of frames; depth in metres is quantised to the device's depth units."""
+    def push(self, color: np.ndarray, depth_m: np.ndarray) -> int:
+        """One synchronised pair of frames (returns its frame number); depth in metres is quantised."""
         rs = self.rs
         h, w = self.intrinsics.height, self.intrinsics.width
         c = np.ascontiguousarray(color, dtype=np.uint8).reshape(h, w, 3)
-        d = np.ascontiguousarray(np.clip(np.rint(np.nan_to_num(depth_m) / self.depth_scale), 0, 65535), dtype=np.uint16)
+        d = np.ascontiguousarray(
+            np.clip(np.rint(np.nan_to_num(depth_m) / self.depth_scale), 0, 65535), dtype=np.uint16
+        )
+        self._alive.extend((c, d))  # the SDK keeps pointers into these buffers, not copies
         self._n += 1
         stamp = self._n * 1000.0 / self.fps
-        for sensor, profile, pixels, bpp in ((self.depth_sensor, self.depth_profile, d, 2), (self.color_sensor, self.color_profile, c, 3)):
+        for sensor, profile, pixels, bpp in (
+            (self.depth_sensor, self.depth_profile, d, 2),
+            (self.color_sensor, self.color_profile, c, 3),
+        ):
             f = rs.software_video_frame()
             f.pixels, f.stride, f.bpp = pixels, w * bpp, bpp
             f.timestamp, f.domain, f.frame_number = stamp, rs.timestamp_domain.hardware_clock, self._n
             f.profile = profile.as_video_stream_profile()
             sensor.on_video_frame(f)
+        return self._n
 
 
-def record_bag(path: Path, intrinsics: Intrinsics, frames: Iterable[tuple[np.ndarray, np.ndarray]], depth_scale: float = 0.00025) -> Path:
+def record_bag(
+    path: Path,
+    intrinsics: Intrinsics,
+    frames: Iterable[tuple[np.ndarray, np.ndarray]],
+    depth_scale: float = 0.00025,
+) -> Path:
     """Write (colour BGR, depth metres) pairs to a .bag recording through the SDK's recorder."""
     cam = SoftwareCamera(intrinsics, depth_scale)
     recorder = cam.rs.recorder(str(path), cam.device)
@@ -133,10 +161,15 @@ class SoftwareStream:
         deadline = time.monotonic() + timeout_s
         color, depth = self.render()
         while time.monotonic() < deadline:
-            self.camera.push(color, depth)
-            ok, frames = self._sync.try_wait_for_frames(max(1, int(min(0.05, timeout_s) * 1000)))
-            if ok and frames.size() == 2:
-                return frames
+            n = self.camera.push(color, depth)
+            retry = min(deadline, time.monotonic() + 0.05)
+            while time.monotonic() < retry:
+                ok, frames = self._sync.try_wait_for_frames(10)
+                if not ok or frames.size() != 2:
+                    continue
+                d, c = frames.get_depth_frame(), frames.get_color_frame()
+                if d.get_frame_number() == n and c.get_frame_number() == n:
+                    return frames  # older pairs still in the syncer are dropped on the way
         return None
 
     def depth_scale(self) -> float:

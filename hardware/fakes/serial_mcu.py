@@ -30,9 +30,7 @@ def _pattern(template: str) -> re.Pattern[str]:
 class FakeMicrocontroller:
     """Valve board on a pty; `port` is the path to give SerialHandConfig.port."""
 
-    def __init__(
-        self, cfg: SerialHandConfig | None = None, firmware: str = "fake-flipbot 1.0"
-    ) -> None:
+    def __init__(self, cfg: SerialHandConfig | None = None, firmware: str = "fake-flipbot 1.0") -> None:
         self.cfg = cfg if cfg is not None else SerialHandConfig(port="unused")
         self.firmware = firmware
         self._master, self._slave = os.openpty()

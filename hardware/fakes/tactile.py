@@ -53,7 +53,13 @@ def forward_warp(
 class SyntheticSensor:
     """Renders raw frames of one fingertip for a given field, through the config's tile layout."""
 
-    def __init__(self, cfg: CameraTactileConfig, spec: TactileCameraSpec, seed: int = 0, raw_size: tuple[int, int] | None = None) -> None:
+    def __init__(
+        self,
+        cfg: CameraTactileConfig,
+        spec: TactileCameraSpec,
+        seed: int = 0,
+        raw_size: tuple[int, int] | None = None,
+    ) -> None:
         self.cfg = cfg
         self.spec = spec
         self.geometry = TactilePipeline(cfg, spec)
@@ -89,7 +95,7 @@ class SyntheticSensor:
     def raw(self, field: np.ndarray | None) -> np.ndarray:
         """A BGR uint8 raw frame with the tiles where the config says, black elsewhere."""
         m = self.unorient(self.mosaic(field))
-        rows, cols = self.cfg.grid
+        cols = self.cfg.grid[1]
         tw, th = self.geometry.tile_size
         frame = np.zeros((self.raw_size[1], self.raw_size[0]), dtype=np.uint8)
         for i, (x, y, w, h) in enumerate(self.cfg.tiles):

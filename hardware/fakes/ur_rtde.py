@@ -26,7 +26,14 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from hardware.geometry import invert, matrix_to_rotvec, matrix_to_ur, rotvec_to_matrix, transform, ur_to_matrix
+from hardware.geometry import (
+    invert,
+    matrix_to_rotvec,
+    matrix_to_ur,
+    rotvec_to_matrix,
+    transform,
+    ur_to_matrix,
+)
 
 UR_TOOL_SPEED_MAX = 3.0
 UR_TOOL_ACCEL_MAX = 150.0
@@ -72,6 +79,10 @@ class FakeURRobot:
         self.emergency = False
         self.powered = True
         self.stopped_at = 0.0
+        self.tracking_error_m = np.zeros(3)
+        """Added to the reported TCP position (base frame): a robot that does not follow exactly."""
+        self.io_broken = False
+        """Digital-output commands return False (a dead IO interface)."""
         self.standard_out = [False] * 8
         self.tool_out = [False] * 2
         self.calls: list[str] = []
@@ -160,7 +171,8 @@ class FakeURRobot:
     def tcp_pose(self) -> list[float]:
         with self.lock:
             self._advance()
-            return matrix_to_ur(self.flange @ ur_to_matrix(self.tcp))
+            pose = matrix_to_ur(self.flange @ ur_to_matrix(self.tcp))
+            return [p + e for p, e in zip(pose, [*self.tracking_error_m, 0.0, 0.0, 0.0], strict=True)]
 
     def _halt(self) -> None:
         was_moving = self._op is not None
@@ -228,7 +240,9 @@ class FakeRTDEControl:
     def _log(self, name: str) -> None:
         self.robot.calls.append(name)
 
-    def moveL(self, pose: list[float], speed: float = 0.25, acceleration: float = 1.2, asynchronous: bool = False) -> bool:
+    def moveL(
+        self, pose: list[float], speed: float = 0.25, acceleration: float = 1.2, asynchronous: bool = False
+    ) -> bool:
         self._log("moveL")
         return self.robot.move_l(pose, speed, acceleration, asynchronous)
 
@@ -362,6 +376,8 @@ class FakeRTDEIO:
         r.calls.append(f"set{bank.capitalize()}DigitalOut")
         with r.lock:
             r._require_link()
+            if r.io_broken:
+                return False
             if not 0 <= output_id < len(outputs):
                 raise ValueError(f"The value is not within [0;{len(outputs) - 1}]")
             outputs[output_id] = bool(level)
@@ -422,7 +438,9 @@ class FakeDashboard:
 
     def safetystatus(self) -> str:
         r = self.robot
-        return "Safetystatus: " + ("ROBOT_EMERGENCY_STOP" if r.emergency else "PROTECTIVE_STOP" if r.protective_stop else "NORMAL")
+        return "Safetystatus: " + (
+            "ROBOT_EMERGENCY_STOP" if r.emergency else "PROTECTIVE_STOP" if r.protective_stop else "NORMAL"
+        )
 
     def disconnect(self) -> None:
         self._connected = False

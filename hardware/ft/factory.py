@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from hardware.ft.base import ForceTorque, ForceTorqueConfig
+from hardware.ft.base import ForceTorque, ForceTorqueConfig, NetFTConfig
 
 if TYPE_CHECKING:
     from hardware.sim.world import SimWorld
@@ -12,6 +12,10 @@ if TYPE_CHECKING:
 
 def make_ft(cfg: ForceTorqueConfig, world: SimWorld | None) -> ForceTorque:
     """Build the device; the sim needs the cell's shared SimWorld."""
+    if isinstance(cfg, NetFTConfig):
+        from hardware.ft.netft import NetFTSensor
+
+        return NetFTSensor(cfg)
     if cfg.kind == "sim":
         from hardware.ft.sim import SimForceTorque
 

@@ -42,7 +42,14 @@ CMD_SET_SOFTWARE_BIAS = 0x0042
 REQUEST = struct.Struct("!HHI")
 RECORD = struct.Struct("!IIIiiiiii")
 
-FORCE_UNITS_N = {"N": 1.0, "kN": 1000.0, "lbf": 4.4482216152605, "klbf": 4448.2216152605, "g": 0.00980665, "kgf": 9.80665}
+FORCE_UNITS_N = {
+    "N": 1.0,
+    "kN": 1000.0,
+    "lbf": 4.4482216152605,
+    "klbf": 4448.2216152605,
+    "g": 0.00980665,
+    "kgf": 9.80665,
+}
 """Newtons per configured force unit of the box (scfgfu)."""
 TORQUE_UNITS_NM = {
     "N-m": 1.0,
@@ -149,7 +156,9 @@ class NetFTSensor:
         try:
             self._sock.send(request(command))
         except OSError as exc:
-            raise HardwareError(f"Net F/T {self.cfg.host}: cannot send RDT command {command:#x}: {exc}") from exc
+            raise HardwareError(
+                f"Net F/T {self.cfg.host}: cannot send RDT command {command:#x}: {exc}"
+            ) from exc
 
     def start(self) -> None:
         """Start real-time streaming and wait for the first record."""

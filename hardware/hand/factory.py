@@ -4,14 +4,35 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
-from hardware.hand.base import Hand, HandConfig
+from hardware.hand.base import Hand, HandConfig, SerialHandConfig, ValveHandConfig
 
 if TYPE_CHECKING:
+    from hardware.arm.ur5 import RTDEIO, URBackend
     from hardware.sim.world import SimWorld
 
 
-def make_hand(cfg: HandConfig, world: SimWorld | None) -> Hand:
-    """Build the device; the sim needs the cell's shared SimWorld."""
+def make_hand(
+    cfg: HandConfig, world: SimWorld | None, io: RTDEIO | None = None, backend: URBackend | None = None
+) -> Hand:
+    """Build the device; the sim needs the cell's shared SimWorld.
+
+    UR valves use `io` (the arm's RTDE IO interface) when given, else open their own through `backend`
+    (ur_rtde unless a stand-in is injected) on cfg.host.
+    """
+    if isinstance(cfg, ValveHandConfig):
+        from hardware.hand.valves import ValveHand
+
+        if io is None:
+            if cfg.host is None:
+                raise ValueError("hand.host is required when the arm is not a ur5 sharing its RTDE IO")
+            from hardware.arm.ur5 import UrRtdeBackend
+
+            io = (backend if backend is not None else UrRtdeBackend()).io(cfg.host)
+        return ValveHand(cfg, io)
+    if isinstance(cfg, SerialHandConfig):
+        from hardware.hand.serial_hand import SerialHand
+
+        return SerialHand(cfg)
     if cfg.kind == "sim":
         from hardware.hand.sim import SimHand
 

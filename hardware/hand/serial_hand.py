@@ -40,7 +40,10 @@ class SerialHand:
         self._sleep = sleep
         self._lock = threading.Lock()
         if port is None:
-            import serial  # pyserial
+            try:
+                import serial  # pyserial
+            except ImportError as exc:
+                raise HardwareError(f"pyserial is not installed (pip install 'ltdom[hw]'): {exc}") from None
 
             try:
                 port = serial.Serial(cfg.port, cfg.baudrate, timeout=cfg.reply_timeout_s, write_timeout=1.0)

@@ -21,9 +21,7 @@ log = logging.getLogger(__name__)
 class ValveHand:
     """The Hand Protocol on UR digital outputs; the state is what was last written successfully."""
 
-    def __init__(
-        self, cfg: ValveHandConfig, io: RTDEIO, sleep: Callable[[float], None] = time.sleep
-    ) -> None:
+    def __init__(self, cfg: ValveHandConfig, io: RTDEIO, sleep: Callable[[float], None] = time.sleep) -> None:
         self.cfg = cfg
         self._io = io
         self._sleep = sleep
@@ -35,7 +33,10 @@ class ValveHand:
         return inflated if self.cfg.active_high else not inflated
 
     def _set_outputs(self, state: HandState) -> None:
-        for output, inflated in ((self.cfg.index_output, state.index_inflated), (self.cfg.thumb_output, state.thumb_inflated)):
+        for output, inflated in (
+            (self.cfg.index_output, state.index_inflated),
+            (self.cfg.thumb_output, state.thumb_inflated),
+        ):
             if not self._write(output, self._level(inflated)):
                 raise HardwareError(f"valve hand: {self.cfg.bank} output {output} was not set")
 

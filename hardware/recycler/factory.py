@@ -2,16 +2,25 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from hardware.recycler.base import Recycler, RecyclerConfig
+from hardware.recycler.base import ManualRecyclerConfig, Recycler, RecyclerConfig
 
 if TYPE_CHECKING:
     from hardware.sim.world import SimWorld
 
 
-def make_recycler(cfg: RecyclerConfig, world: SimWorld | None) -> Recycler:
+def make_recycler(
+    cfg: RecyclerConfig | ManualRecyclerConfig,
+    world: SimWorld | None,
+    on_restacked: Callable[[], None] | None = None,
+) -> Recycler:
     """Build the device; the sim needs the cell's shared SimWorld."""
+    if isinstance(cfg, ManualRecyclerConfig):
+        from hardware.recycler.manual import ManualRecycler
+
+        return ManualRecycler(cfg, on_restacked)
     if cfg.kind == "sim":
         from hardware.recycler.sim import SimRecycler
 

@@ -35,15 +35,17 @@ PAD_BETA_MM = 10.0
 """Fingertip pad width along beta."""
 TACTILE_SPAN_MM = 20.0
 """Side of the square fingertip area sampled by the 25x25 deformation field."""
-BEND_FORCE = 0.66
+BEND_FORCE = 0.75
 """Lift resistance (N) of a flap per N mm of bending stiffness at R_REF_MM from the corner."""
 R_REF_MM = 10.0
-BEND_EXP = 2.0
+BEND_EXP = 1.5
 """Lift resistance grows with the distance of the contact from the corner to this power (Fig. 7A)."""
 ASYM_GAIN = 1.0
 """Extra lift resistance off the corner's bisector: a corner turns diagonally with least energy (Fig. 7A)."""
 R_MIN_N = 0.02
 """Smallest lift resistance (the flap's own weight and edge friction)."""
+SECOND_LIFT_SHARE = 0.5
+"""Share of the top layer's lift resistance that also holds the second layer back."""
 HOLD2_N = 0.03
 """Own constraint of the second layer against being dragged along."""
 ADHESION_N = 5.0
@@ -54,12 +56,14 @@ SOFT_MM = 0.7
 """Width of the geometric margins' logistic edges."""
 SIDE_CATCH_MM = 3.0
 """A pad closer than this to the side edge presses the side edges of several layers."""
-THETA_MAX_DEG = 6.5
+THETA_MAX_DEG = 8.0
 """Beyond this tilt the thumb rises over the lifted flap and closes on nothing."""
 SLIDE_JITTER_MM = 0.3
 """Std of the grasp slide's deviation from the slip's (unforeseeable)."""
 TILT_CATCH_MM = 3.0
 """Extra edge-catch zone at 90 degrees tilt: loosened layers fan out at the edge."""
+CURL_DECAY_MM = 60.0
+"""A layer's corner lift decays with the distance from its corner over this length."""
 SENSOR_TO_TIP_H = np.array([-0.02, 0.0, 0.12])
 """Index fingertip relative to the F/T sensor origin, in H (metres; the sensor sits above, between the fingers)."""
 INFLATE_TORQUE_NM = 0.004
@@ -82,7 +86,9 @@ def _curve_slope(d: np.ndarray) -> np.ndarray:
     return FINGER_FORCE_SAT_N / FINGER_FORCE_SCALE_MM / c**2 + RIGID_N_MM * (d > REACH_MM + KNUCKLE_MM)
 
 
-def contact_force(penetration_mm: np.ndarray | float, compliance_mm_n: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
+def contact_force(
+    penetration_mm: np.ndarray | float, compliance_mm_n: np.ndarray | float
+) -> tuple[np.ndarray, np.ndarray]:
     """Normal force and finger deflection when the free tip would go penetration_mm into a compliant stack.
 
     The finger and the stack are springs in series: deflection + compliance * force = penetration.
@@ -97,7 +103,9 @@ def contact_force(penetration_mm: np.ndarray | float, compliance_mm_n: np.ndarra
     return finger_force_curve(x), x
 
 
-def slide_mm(mat: Material, finger_friction: np.ndarray | float, deflection_mm: np.ndarray | float, tilt_deg: float) -> np.ndarray:
+def slide_mm(
+    mat: Material, finger_friction: np.ndarray | float, deflection_mm: np.ndarray | float, tilt_deg: float
+) -> np.ndarray:
     """How far the inflating index tip slides along alpha: further on smoother layers, less on light contact."""
     engaged = np.clip(np.asarray(deflection_mm, dtype=np.float64) / 1.5, 0.0, 1.0)
     lam = math.sin(math.radians(tilt_deg))
@@ -138,7 +146,9 @@ class GraspGeometry:
     """False where the contact misses the stack entirely."""
 
 
-def lift_resistance(st: TopState, edge_mm: np.ndarray, side_mm: np.ndarray, theta_deg: np.ndarray) -> np.ndarray:
+def lift_resistance(
+    st: TopState, edge_mm: np.ndarray, side_mm: np.ndarray, theta_deg: np.ndarray
+) -> np.ndarray:
     """Force the pushed top layer needs to buckle its flap up to the thumb (grows away from the corner)."""
     a = np.maximum(edge_mm, 0.5)
     b = np.maximum(side_mm, 0.5)
@@ -146,7 +156,10 @@ def lift_resistance(st: TopState, edge_mm: np.ndarray, side_mm: np.ndarray, thet
     asym = np.abs(a - b) / (a + b)
     m = st.mat
     theta_help = 1.0 + m.theta_gain * np.exp(-(((theta_deg - m.theta_opt_deg) / 2.5) ** 2))
-    return R_MIN_N + BEND_FORCE * st.bending_n_mm * (r / R_REF_MM) ** BEND_EXP * (1.0 + ASYM_GAIN * asym) / theta_help
+    return (
+        R_MIN_N
+        + BEND_FORCE * st.bending_n_mm * (r / R_REF_MM) ** BEND_EXP * (1.0 + ASYM_GAIN * asym) / theta_help
+    )
 
 
 @dataclass(frozen=True)
@@ -184,7 +197,7 @@ def grasp_odds(st: TopState, g: GraspGeometry) -> GraspOdds:
 
     coupling = st.under_friction * (1.0 + (force / m.pin_force_n) ** 4)
     hold = st.next_friction * (1.0 + m.hold_gain * (1.0 - 0.8 * lam))
-    r2 = (1.2 * r_lift + HOLD2_N) * (1.0 - 0.7 * lam)
+    r2 = (SECOND_LIFT_SHARE * r_lift + HOLD2_N) * (1.0 - 0.7 * lam)
     m2 = (hold - coupling) * force + r2 - (ADHESION_N if st.stuck else 0.0)
     p_drag = sigmoid(-m2 / SOFT_N)
     catch = m.edge_catch_mm + TILT_CATCH_MM * lam
@@ -249,13 +262,17 @@ def tactile_field(
     half_l = 2.0 + 1.8 * math.sqrt(deflection_mm)
     half_w = 3.0 + 0.8 * math.sqrt(deflection_mm)
     patch = np.exp(-((GRID_A / half_l) ** 2) - (GRID_B / half_w) ** 2) * on_layer
-    phase = (2 * math.pi / m.texture_period_mm) * (GRID_A * math.cos(direction) + GRID_B * math.sin(direction)) + phase0
+    phase = (2 * math.pi / m.texture_period_mm) * (
+        GRID_A * math.cos(direction) + GRID_B * math.sin(direction)
+    ) + phase0
     load = 5.0 * force_n / (half_l * half_w) * patch
     gamma = load * (1.0 + m.texture_amplitude * np.sin(phase))
     front = 1.0 + (0.6 * np.tanh(GRID_A / half_l) if slid else 0.0)
     lam = math.sin(math.radians(st.tilt_deg))
     field[..., 0] += (-1.5 * mu_drag * gamma * front).astype(np.float32)
-    field[..., 1] += (0.5 * m.texture_amplitude * load * np.cos(phase) + 0.08 * lam * patch).astype(np.float32)
+    field[..., 1] += (0.5 * m.texture_amplitude * load * np.cos(phase) + 0.08 * lam * patch).astype(
+        np.float32
+    )
     field[..., 2] += gamma.astype(np.float32)
     return field
 

@@ -12,8 +12,8 @@ Identity marks (docs/sim.md, the contract with the reward service):
 * page: the number ``str(index + 1)`` in ink, digits PAGE_DIGIT_MM tall (about 30 px at 0.4 m), centred
   PAGE_NUMBER_INSET_MM left of the right edge and min(PAGE_NUMBER_DOWN_MM, height - 20 mm) below the top
   edge: the lower right margin, far from the slip corner and from the fingers after the grasp;
-* qr: a white label with a QR code (error level M, quiet zone 4 modules), modules QR_MODULE_MM wide (4 px
-  at 0.4 m; 3 px for layers narrower than 190 mm), centred at -min(0.55 width, 110 mm),
+* qr: a white label with a QR code (error level M, quiet zone 4 modules), modules QR_MODULE_MM wide (5 px
+  at 0.4 m; QR_MODULE_SMALL_MM, 4.5 px, on layers narrower than 190 mm), centred at -min(0.55 width, 110 mm),
   -min(0.55 height, 125 mm).
 """
 
@@ -29,13 +29,14 @@ import numpy as np
 from hardware.camera.base import Intrinsics
 from hardware.sim.identity import qr_modules
 from hardware.sim.materials import Material
+from hardware.sim.physics import CURL_DECAY_MM
 
 TEXELS_PER_MM = 2.0
 PAGE_DIGIT_MM = 20.0
 PAGE_NUMBER_INSET_MM = 30.0
 PAGE_NUMBER_DOWN_MM = 150.0
-QR_MODULE_MM = 2.7
-QR_MODULE_SMALL_MM = 2.0
+QR_MODULE_MM = 3.4
+QR_MODULE_SMALL_MM = 3.0
 FLAP_MM = 55.0
 """Legs of the lifted corner flap of a held layer, seen from above."""
 BACKGROUND_BGR = (28, 30, 32)
@@ -111,7 +112,7 @@ def layer_texture(look: LayerLook) -> np.ndarray:
 
 
 def _print_page(tex: np.ndarray, look: LayerLook, rng: np.random.Generator, ink: tuple[int, ...]) -> None:
-    th, tw = tex.shape[:2]
+    th, _tw = tex.shape[:2]
     w_mm, h_mm = look.size_mm
     k = TEXELS_PER_MM
     num_cx = (w_mm - PAGE_NUMBER_INSET_MM) * k
@@ -120,7 +121,7 @@ def _print_page(tex: np.ndarray, look: LayerLook, rng: np.random.Generator, ink:
     # some lines carry distractor numbers (years, figure numbers), smaller than the page number.
     line_h = 8.0 * k
     y = 22.0 * k
-    block_right = int((w_mm - 45.0) * k)
+    block_right = int((w_mm - 55.0) * k)
     while y < th - 12 * k and block_right > 30 * k:
         text = _body_text(rng, 14)
         if rng.random() < 0.25:
@@ -155,8 +156,7 @@ def _print_qr(tex: np.ndarray, look: LayerLook) -> None:
     mods = qr_modules(look.identity)
     n = mods.shape[0]
     side = round(n * mod_mm * k)
-    img = np.where(mods, 15, 245).astype(np.uint8)
-    img = cv2.resize(img, (side, side), interpolation=cv2.INTER_NEAREST)
+    img = cv2.resize(np.where(mods, 15, 245).astype(np.uint8), (side, side), interpolation=cv2.INTER_NEAREST)
     cx_mm, cy_mm = qr_center_mm(look.size_mm)
     cx, cy = (w_mm + cx_mm) * k, -cy_mm * k
     x0, y0 = round(cx - side / 2), round(cy - side / 2)
@@ -187,7 +187,9 @@ class Renderer:
     def _scale(self, height_m: float) -> float:
         return self.h_cam - height_m
 
-    def pixel_to_stack_mm(self, rx: np.ndarray, ry: np.ndarray, view: View, height_m: float) -> tuple[np.ndarray, np.ndarray]:
+    def pixel_to_stack_mm(
+        self, rx: np.ndarray, ry: np.ndarray, view: View, height_m: float
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Rays (normalised camera coordinates) hitting the plane at height_m, in the stack frame, mm."""
         s = self._scale(height_m)
         x = rx * s - view.corner_xy_m[0]
@@ -227,7 +229,10 @@ class Renderer:
         if view.top is not None and mat is not None:
             top_m = view.top_mm / 1000.0
             w_mm, h_mm = view.top.size_mm
-            corners = [self.stack_mm_to_pixel(x, y, view, top_m) for x, y in ((0, 0), (-w_mm, 0), (-w_mm, -h_mm), (0, -h_mm))]
+            corners = [
+                self.stack_mm_to_pixel(x, y, view, top_m)
+                for x, y in ((0, 0), (-w_mm, 0), (-w_mm, -h_mm), (0, -h_mm))
+            ]
             box = _clip_box(corners, (u0, v0, ww, wh))
             if box is not None:
                 bu0, bv0, bu1, bv1 = box
@@ -241,12 +246,16 @@ class Renderer:
                 std[local] = np.where(inside, np.float32(mat.depth_noise_mm / 1000.0), std[local])
                 if view.curl_mm > 0.0:  # the curled corner, within ~5 decay lengths of it
                     cu, cv = corners[0]
-                    reach = 125.0 * self.intr.fx / 1000.0 / self._scale(top_m) * 1.0
-                    cbox = _clip_box([(cu - reach, cv - reach), (cu + reach, cv + reach)], (bu0, bv0, bu1 - bu0, bv1 - bv0))
+                    reach = 5.0 * CURL_DECAY_MM * self.intr.fx / 1000.0 / self._scale(top_m) * 1.0
+                    cbox = _clip_box(
+                        [(cu - reach, cv - reach), (cu + reach, cv + reach)], (bu0, bv0, bu1 - bu0, bv1 - bv0)
+                    )
                     if cbox is not None:
                         cu0, cv0, cu1, cv1 = cbox
                         csl = (slice(cv0 - bv0, cv1 - bv0), slice(cu0 - bu0, cu1 - bu0))
-                        curl = view.curl_mm * np.exp(-np.hypot(xs[csl], ys[csl]) / 25.0) * inside[csl]
+                        curl = (
+                            view.curl_mm * np.exp(-np.hypot(xs[csl], ys[csl]) / CURL_DECAY_MM) * inside[csl]
+                        )
                         dl = (slice(cv0 - v0, cv1 - v0), slice(cu0 - u0, cu1 - u0))
                         depth[dl] -= (curl * 0.001).astype(np.float32)
         self._overlay_depth(depth, view, (u0, v0, ww, wh))
@@ -274,7 +283,9 @@ class Renderer:
             xs, ys = col / k - w_mm, -row / k
             src.append((col - 0.5, row - 0.5))
             dst.append(self.stack_mm_to_pixel(xs, ys, view, height_m))
-        return cv2.getAffineTransform(np.float32(src), np.float32(dst))
+        return np.asarray(
+            cv2.getAffineTransform(np.array(src, dtype=np.float32), np.array(dst, dtype=np.float32))
+        )
 
     def color(self, view: View) -> np.ndarray:
         frame = self.background.copy()
@@ -282,7 +293,7 @@ class Renderer:
         if view.top is not None:
             tex = self.texture(view.top)
             m = self._affine(view, view.top, view.top_mm / 1000.0)
-            cv2.warpAffine(tex, m, size, dst=frame, flags=cv2.INTER_AREA, borderMode=cv2.BORDER_TRANSPARENT)
+            cv2.warpAffine(tex, m, size, dst=frame, flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_TRANSPARENT)
         self._overlay_color(frame, view)
         return frame
 
@@ -297,14 +308,21 @@ class Renderer:
             h = lift_m - 0.015
             pts = [(0.0, 0.0), (-FLAP_MM, 0.0), (0.0, -FLAP_MM)]
             poly = np.array([self.stack_mm_to_pixel(x, y, view, h) for x, y in pts])
-            shade = tuple(int(0.8 * c) for c in view.held.color_bgr)
-            out.append((poly, shade, h))
+            b, g, rr = (int(0.8 * c) for c in view.held.color_bgr)
+            out.append((poly, (b, g, rr), h))
         a = math.radians(view.hand_yaw_deg)
         al, be = np.array([math.cos(a), math.sin(a)]), np.array([math.sin(a), -math.cos(a)])
         for tip in (view.hand_xy_m, view.hand_xy_m + 0.04 * al):
-            corners = [tip + s_b * 0.008 * be + s_a * 0.006 * al for s_a, s_b in ((-1, -1), (1, -1), (1, 1), (-1, 1))]
+            corners = [
+                tip + s_b * 0.008 * be + s_a * 0.006 * al for s_a, s_b in ((-1, -1), (1, -1), (1, 1), (-1, 1))
+            ]
             s = self._scale(lift_m)
-            poly = np.array([(self.intr.cx + self.intr.fx * c[0] / s, self.intr.cy - self.intr.fy * c[1] / s) for c in corners])
+            poly = np.array(
+                [
+                    (self.intr.cx + self.intr.fx * c[0] / s, self.intr.cy - self.intr.fy * c[1] / s)
+                    for c in corners
+                ]
+            )
             out.append((poly, (60, 60, 64), lift_m))
         return out
 
@@ -321,7 +339,9 @@ class Renderer:
             depth[mask > 0] = np.float32(self.h_cam - h)
 
 
-def _clip_box(pts: list[tuple[float, float]], window: tuple[int, int, int, int]) -> tuple[int, int, int, int] | None:
+def _clip_box(
+    pts: list[tuple[float, float]], window: tuple[int, int, int, int]
+) -> tuple[int, int, int, int] | None:
     """Integer pixel box (u0, v0, u1, v1) covering pts, clipped to window (u0, v0, width, height)."""
     u0, v0, ww, wh = window
     us = [p[0] for p in pts]

@@ -32,6 +32,8 @@ class StackSpec:
     """Material plies per layer (a flat T-shirt or a bag is two)."""
     misalign_mm: float = 0.2
     """Std of each layer's edge offset from the stack's corner (loose sheets fan out; a book is bound)."""
+    curl_scale: float = 1.0
+    """Multiplies the material's corner curl (a bound book's pages lift at the free corner)."""
     description: str = ""
 
     def materials(self, n: int) -> list[Material]:
@@ -48,15 +50,30 @@ _ROUND = {"small": (150.0, 150.0), "medium": (200.0, 200.0), "large": (260.0, 26
 STACKS: dict[str, StackSpec] = {
     s.name: s
     for s in (
-        StackSpec("book", ("printer_paper",), _PAPER, 50, description="printed book, pages bound at the spine"),
-        StackSpec("printer_paper", ("printer_paper",), _PAPER, 50, misalign_mm=0.6, description="loose sheets"),
+        StackSpec(
+            "book",
+            ("printer_paper",),
+            _PAPER,
+            50,
+            curl_scale=3.0,
+            description="printed book, pages bound at the spine",
+        ),
+        StackSpec(
+            "printer_paper", ("printer_paper",), _PAPER, 50, misalign_mm=0.6, description="loose sheets"
+        ),
         StackSpec("coated_paper", ("coated_paper",), _PAPER, 40, description="book of glossy coated paper"),
         StackSpec("plastic_paper", ("plastic_paper",), _PAPER, 30, description="book of plastic paper"),
-        StackSpec("winter_fabric", ("winter_fabric",), _SWATCH, 40, description="booklet of winter suit fabric"),
-        StackSpec("summer_fabric", ("summer_fabric",), _SWATCH, 40, description="booklet of summer suit fabric"),
+        StackSpec(
+            "winter_fabric", ("winter_fabric",), _SWATCH, 40, description="booklet of winter suit fabric"
+        ),
+        StackSpec(
+            "summer_fabric", ("summer_fabric",), _SWATCH, 40, description="booklet of summer suit fabric"
+        ),
         StackSpec("towel", ("hotel_towel",), _TOWEL, 10, misalign_mm=1.0, description="folded hotel towels"),
         StackSpec("tshirt", ("cloth",), _SHIRT, 8, plies=2, misalign_mm=1.5, description="folded T-shirts"),
-        StackSpec("bags", ("plastic_bag",), _BAG, 20, plies=2, misalign_mm=1.0, description="flat plastic bags"),
+        StackSpec(
+            "bags", ("plastic_bag",), _BAG, 20, plies=2, misalign_mm=1.0, description="flat plastic bags"
+        ),
         StackSpec(
             "hybrid_fabric",
             ("winter_fabric", "printer_paper"),
@@ -87,9 +104,9 @@ class Layers:
     """Fraction of thickness lost to repeated grasping, 0..material.compress_max."""
     finger_friction: np.ndarray
     under_friction: np.ndarray
-    """Friction of the interface below each layer (the last one rests on the support: high friction)."""
-    stuck: np.ndarray
-    """This layer adheres to the one below."""
+    """Friction of the interface below each layer (the last one rests on a base sheet of its material)."""
+    adhesion_prob: np.ndarray
+    """Chance per grasp attempt that this layer adheres to the one below (the pair parts again after it)."""
     bend_mult: np.ndarray
     curl_mm: np.ndarray
     offset_mm: np.ndarray
@@ -110,8 +127,8 @@ class Layers:
         return [m.identity for m in self.material]
 
 
-SUPPORT_FRICTION = 0.8
-"""The bottom layer on the support plane never slides first."""
+# The bottom layer lies on a base sheet of its own material (a book's cover, a booklet's card), so it is
+# graspable like the others and a stack always runs out and gets recycled.
 
 
 def draw_layers(spec: StackSpec, n: int, rng: np.random.Generator, wear: float = 0.0) -> Layers:
@@ -130,18 +147,16 @@ def draw_layers(spec: StackSpec, n: int, rng: np.random.Generator, wear: float =
     g = rng.standard_normal((n, 4)).clip(-2.5, 2.5)
     cv = np.array([m.friction_cv for m in mats])
     mu_f = np.array([m.finger_friction for m in mats]) * (1.0 + cv * g[:, 0])
-    nominal_under = np.array(
-        [interface_friction(mats[i], mats[i + 1]) if i + 1 < n else SUPPORT_FRICTION for i in range(n)]
-    )
+    nominal_under = np.array([interface_friction(mats[i], mats[min(i + 1, n - 1)]) for i in range(n)])
     under = nominal_under * (1.0 + cv * g[:, 1])
     slippery = rng.random(n) < np.array([m.slippery_prob for m in mats])
     slippery[-1] = False
     under = np.where(slippery, under * SLIPPERY_FACTOR, under)
-    stuck = rng.random(n) < np.array([m.adhesion_prob for m in mats])
-    stuck[-1] = False
+    adhesion = np.array([m.adhesion_prob for m in mats]) * np.exp(0.5 * rng.standard_normal(n) - 0.125)
+    adhesion[-1] = 0.0
     cmax = np.array([m.compress_max for m in mats])
     compression = cmax * np.clip(wear * (0.6 + 0.4 * rng.random(n)), 0.0, 1.0)
-    curl = np.abs(rng.standard_normal(n)) * np.array([m.curl_mm for m in mats])
+    curl = np.abs(rng.standard_normal(n)) * np.array([m.curl_mm for m in mats]) * spec.curl_scale
     offset = rng.standard_normal((n, 2)) * spec.misalign_mm
     base_rgb = np.array([m.color_bgr for m in mats], dtype=np.float64)
     shade = base_rgb * (1.0 + 0.06 * g[:, 3:4]) + rng.normal(0.0, 6.0, (n, 3))
@@ -154,7 +169,7 @@ def draw_layers(spec: StackSpec, n: int, rng: np.random.Generator, wear: float =
         compression=compression,
         finger_friction=mu_f,
         under_friction=under,
-        stuck=stuck,
+        adhesion_prob=adhesion,
         bend_mult=np.exp(0.1 * g[:, 2]),
         curl_mm=curl,
         offset_mm=offset,

@@ -2,11 +2,12 @@
 
 SimTrialRunner drives the cell's own devices (so clipping, valve timing and faults are the real sim's) in
 the order of hardware.cell's documented trial. Only the camera differs in fast mode: instead of rendering a
-640x480 frame and segmenting it, the slip planner finds the top layer's corner pixel from the geometry and
-renders just the 40x40 depth window around the slip pixel, with the same noise model. plan_slip_fast
-mirrors actor.slip.plan_slip (inset 12 px along the diagonal from the mask's upper-right-most pixel, 5x5
-median depth, slip direction 0), and observation() mirrors actor.episode.sense (channel-first, mm, clipped);
-hardware must not import actor, so these few lines are repeated here on purpose.
+640x480 frame and running a slip module on it, the geometric slip planner takes the pixel 12 px inside the
+top layer's upper-right corner along the diagonal (the classical stand-in the actor used before its slip
+network), reads the 5x5 median depth there and slips along +x (yaw 0); it renders just the 40x40 depth
+window around the slip pixel, with the same noise model as a full frame. sense() builds the observation as
+actor.episode.sense does (channel-first, mm, clipped). In render mode a caller may pass the actor's own
+slip module (``planner=actor.slip.plan_slip``) for exact parity; hardware never imports actor itself.
 """
 
 from __future__ import annotations
@@ -31,6 +32,8 @@ LIFT_MM = 50.0
 CROP_PX = 40
 
 Obs = dict[str, np.ndarray]
+Planner = Callable[[RGBDFrame, np.ndarray], object]
+"""frame, hand_eye -> an object with u, v, direction_deg, point_world (actor.slip.plan_slip fits)."""
 OuterFn = Callable[[Obs], np.ndarray]
 InnerFn = Callable[[Obs], np.ndarray]
 HeightSource = Literal["depth", "pre_measured", "true"]
@@ -83,7 +86,9 @@ def corner_pixel(world: SimWorld) -> tuple[int, int]:
 def slip_pixel(world: SimWorld) -> tuple[int, int]:
     cu, cv = corner_pixel(world)
     intr = world.intrinsics
-    return int(np.clip(cu - SLIP_INSET_PX, 0, intr.width - 1)), int(np.clip(cv + SLIP_INSET_PX, 0, intr.height - 1))
+    return int(np.clip(cu - SLIP_INSET_PX, 0, intr.width - 1)), int(
+        np.clip(cv + SLIP_INSET_PX, 0, intr.height - 1)
+    )
 
 
 def depth_window(world: SimWorld, u: int, v: int, size: int = CROP_PX) -> np.ndarray:
@@ -124,7 +129,14 @@ def grid_raw(values: np.ndarray, lo: float, hi: float) -> np.ndarray:
 class SimTrialRunner:
     """Runs trials on one simulated cell; ``render`` also produces the full before/after frames."""
 
-    def __init__(self, cfg: SimConfig | None = None, *, cell_id: str = "sim0", render: bool = False) -> None:
+    def __init__(
+        self,
+        cfg: SimConfig | None = None,
+        *,
+        cell_id: str = "sim0",
+        render: bool = False,
+        planner: Planner | None = None,
+    ) -> None:
         from hardware.factory import CellConfig, build_cell
 
         self.cfg = cfg or SimConfig()
@@ -132,7 +144,8 @@ class SimTrialRunner:
         src = self.cell.scene_source
         assert isinstance(src, SimWorld)
         self.world: SimWorld = src
-        self.render = render
+        self.render = render or planner is not None
+        self.planner = planner
         self.trials = 0
 
     def close(self) -> None:
@@ -151,6 +164,13 @@ class SimTrialRunner:
         cell.arm.home()
         if self.render:
             frame = cell.camera.capture()
+            if self.planner is not None:
+                sp = self.planner(frame, cell.hand_eye)
+                u, v = int(sp.u), int(sp.v)  # type: ignore[attr-defined]
+                pad = np.pad(frame.depth, CROP_PX // 2, mode="edge")
+                crop = pad[v : v + CROP_PX, u : u + CROP_PX]
+                point = np.asarray(sp.point_world, dtype=np.float64)  # type: ignore[attr-defined]
+                return SlipPlan(u, v, point, float(sp.direction_deg)), crop, frame  # type: ignore[attr-defined]
             u, v = slip_pixel(w)
             h = CROP_PX // 2
             pad = np.pad(frame.depth, h, mode="edge")
@@ -189,7 +209,9 @@ class SimTrialRunner:
             "pro": _clip_obs(ft),
         }
 
-    def grasp(self, dx_mm: float, dz_mm: float, dtheta_deg: float, selection: int | None = None) -> TrialResult:
+    def grasp(
+        self, dx_mm: float, dz_mm: float, dtheta_deg: float, selection: int | None = None
+    ) -> TrialResult:
         """From the hand's current (slip) pose: move, close, lift, look, release, home, recycle when empty."""
         cell, w = self.cell, self.world
         k = w.layer_index

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import time
 import zlib
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -32,11 +33,26 @@ LIFT_M = 0.02
 """Rise above the grasp height after which held layers count as lifted off the stack."""
 GRASP_CLOSE_S = 1.5
 """Simulated time for both fingers to close on the layer."""
-TURN_S = 3.0
+TURN_S = 4.0
 """Simulated time to put a lifted layer aside (turn the page) when the fingers open."""
 RECYCLE_S = 20.0
 """Simulated time of the recycling mechanism."""
 SLIP_DIRECTION_TOL_DEG = 1e-9
+
+
+@dataclass(frozen=True)
+class SlipContact:
+    """The inflated index resting on the top layer: what its touch and force readings follow."""
+
+    state: ph.TopState
+    force_n: float
+    deflection_mm: float
+    mu: float
+    """Friction the drag settled at (finger-layer when the tip slid, the interface's when the layer moved)."""
+    slid: bool
+    edge_mm: float
+    phase: float
+    direction: float
 
 
 class SimConfig(StrictModel):
@@ -115,9 +131,12 @@ class SimWorld:
         self.corner_xy = np.array(cfg.corner_xy_m, dtype=np.float64)
         self.yaw_deg = cfg.stack_yaw_deg
         self.loosening = 0.5
+        self.stuck = False
+        self.fluff_mm = 0.0
+        self.layer_index = 0
         self.grasps = 0
         self._contact_key: tuple[object, ...] | None = None
-        self._contact: dict[str, object] = {}
+        self._contact: SlipContact | None = None
         self._new_episode()
 
     # ------------------------------------------------------------ bookkeeping
@@ -137,6 +156,9 @@ class SimWorld:
         self.corner_xy = np.array(self.cfg.corner_xy_m) + jit
         self.yaw_deg = self.cfg.stack_yaw_deg + float(r.standard_normal()) * self.cfg.yaw_jitter_deg
         self.loosening = float(r.random())
+        k = min(self.layer_index, self.n_layers - 1)
+        self.stuck = bool(r.random() < self.layers.adhesion_prob[k])
+        self.fluff_mm = float(r.standard_normal()) * self.layers.material[k].fluff_mm
         self._contact_key = None
 
     def _recompute_heights(self) -> None:
@@ -164,7 +186,11 @@ class SimWorld:
 
     def top_mm(self) -> float:
         """Height of the top surface above the plane (away from the curled corner), mm."""
-        return float(self._heights_mm[self.layer_index])
+        if self.layer_index >= self.n_layers:
+            return 0.0
+        return max(
+            float(self._heights_mm[self.layer_index]) + self.fluff_mm, 0.5 * self.layers.thickness0_mm[-1]
+        )
 
     def pre_measured_mm(self) -> float:
         """The top's height as a profile measured on the fresh stack predicts it (blind to compression)."""
@@ -234,7 +260,7 @@ class SimWorld:
         p = self.to_stack_mm(xy_w)
         r = np.hypot(p[..., 0], p[..., 1])
         curl = self.layers.curl_mm[min(self.layer_index, self.n_layers - 1)]
-        return self.top_mm() + curl * np.exp(-r / 25.0)
+        return self.top_mm() + curl * np.exp(-r / ph.CURL_DECAY_MM)
 
     # ------------------------------------------------------------ scene source
     def layer_kind(self, index: int) -> IdentityKind:
@@ -276,7 +302,7 @@ class SimWorld:
             finger_friction=float(L.finger_friction[k]),
             under_friction=float(L.under_friction[k]),
             next_friction=nxt,
-            stuck=bool(L.stuck[k]),
+            stuck=self.stuck,
             bending_n_mm=L.material[k].bending_n_mm * float(L.bend_mult[k]),
             compliance_mm_n=self.compliance_mm_n(),
             tilt_deg=self.cfg.tilt_deg,
@@ -285,8 +311,12 @@ class SimWorld:
         )
 
     def grasp_geometry(
-        self, pose: Pose, dx_mm: np.ndarray | float = 0.0, dz_mm: np.ndarray | float = 0.0,
-        dtheta_deg: np.ndarray | float = 0.0, slide_extra_mm: float = 0.0,
+        self,
+        pose: Pose,
+        dx_mm: np.ndarray | float = 0.0,
+        dz_mm: np.ndarray | float = 0.0,
+        dtheta_deg: np.ndarray | float = 0.0,
+        slide_extra_mm: float = 0.0,
     ) -> ph.GraspGeometry:
         """Where the index would land if the hand at ``pose`` moved by (dx, dz, dtheta) in H and closed."""
         st = self.top_state()
@@ -362,10 +392,10 @@ class SimWorld:
         return self.held > 0 and self.pose.z > self.grasp_z + LIFT_M
 
     # ------------------------------------------------------------ the slip contact
-    def index_contact(self) -> dict[str, object]:
+    def index_contact(self) -> SlipContact:
         """The inflated index on the top layer at the current pose (memoised until pose or valves change)."""
         key = (self.pose, self.index_inflated, self.thumb_inflated, self.layer_index)
-        if key == self._contact_key:
+        if key == self._contact_key and self._contact is not None:
             return self._contact
         st = self.top_state()
         pose = self.pose
@@ -373,21 +403,19 @@ class SimWorld:
         pen = ph.REACH_MM + ph.THETA_LEVER_MM * math.sin(math.radians(pose.theta_deg)) - float(geo.gap_mm)
         touching = bool(geo.on_stack) and pen > 0.0 and float(geo.edge_mm) > -ph.PAD_ALPHA_MM / 2
         force, defl = ph.contact_force(pen, st.compliance_mm_n) if touching else (np.zeros(()), np.zeros(()))
-        force_n, defl_mm = float(force), float(defl)
         r_lift = float(ph.lift_resistance(st, geo.edge_mm, geo.side_mm, geo.theta_deg))
-        mu, slid = ph.drag_friction(st, force_n, r_lift)
+        mu, slid = ph.drag_friction(st, float(force), r_lift)
         k = min(self.layer_index, self.n_layers - 1)
-        self._contact = {
-            "state": st,
-            "force": force_n,
-            "deflection": defl_mm,
-            "mu": mu,
-            "slid": slid,
-            "edge": float(geo.edge_mm),
-            "pose": pose,
-            "phase": float(self.layers.texture_phase[k]),
-            "dir": float(self.layers.texture_dir[k]) - math.radians(pose.yaw_deg - self.yaw_deg),
-        }
+        self._contact = SlipContact(
+            state=st,
+            force_n=float(force),
+            deflection_mm=float(defl),
+            mu=mu,
+            slid=slid,
+            edge_mm=float(geo.edge_mm),
+            phase=float(self.layers.texture_phase[k]),
+            direction=float(self.layers.texture_dir[k]) - math.radians(pose.yaw_deg - self.yaw_deg),
+        )
         self._contact_key = key
         return self._contact
 
@@ -404,19 +432,11 @@ class SimWorld:
         if finger != "index" or not self.index_inflated or self.thumb_inflated or self.remaining <= 0:
             return noise
         c = self.index_contact()
-        if c["force"] == 0.0:  # type: ignore[comparison-overlap]
+        if c.force_n == 0.0:
             return noise
-        on = self._on_layer_mask(self.pose, float(c["edge"]))  # type: ignore[arg-type]
+        on = self._on_layer_mask(self.pose, c.edge_mm)
         return ph.tactile_field(
-            c["state"],  # type: ignore[arg-type]
-            float(c["force"]),  # type: ignore[arg-type]
-            float(c["deflection"]),  # type: ignore[arg-type]
-            on,
-            float(c["phase"]),  # type: ignore[arg-type]
-            float(c["dir"]),  # type: ignore[arg-type]
-            bool(c["slid"]),
-            float(c["mu"]),  # type: ignore[arg-type]
-            noise,
+            c.state, c.force_n, c.deflection_mm, on, c.phase, c.direction, c.slid, c.mu, noise
         )
 
     def _wrench_clean(self) -> np.ndarray:
@@ -428,7 +448,7 @@ class SimWorld:
             f[2] += self.grasp_force_n
         elif self.index_inflated and self.remaining > 0:
             c = self.index_contact()
-            f += ph.slip_force_h(c["state"], float(c["force"]), float(c["mu"]), float(c["phase"]), True)  # type: ignore[arg-type]
+            f += ph.slip_force_h(c.state, c.force_n, c.mu, c.phase, True)
         elif self.remaining > 0:  # a deflated finger pushed into the stack is soft too
             gap = self.pose.z * 1000.0 - float(self.surface_mm_at(self.pose.xyz[:2]))
             _, _, on = self.edge_distances_mm(self.pose.xyz[:2], self.pose.yaw_deg)
@@ -470,7 +490,9 @@ class SimWorld:
         return View(
             corner_xy_m=corner,
             yaw_deg=self.yaw_deg,
-            top_mm=float(self._heights_mm[min(shown, self.n_layers)]),
+            top_mm=self.top_mm()
+            if shown == self.layer_index
+            else float(self._heights_mm[min(shown, self.n_layers)]),
             curl_mm=float(self.layers.curl_mm[k]),
             top=top,
             held=held,
@@ -501,7 +523,9 @@ class SimWorld:
         best: tuple[int, np.ndarray, float] | None = None
         st = self.top_state()
         for sel, grid in ((1, FINE), (0, COARSE)):
-            xs, zs, ts = np.meshgrid(grid.x_mm.values(), grid.z_mm.values(), grid.theta_deg.values(), indexing="ij")
+            xs, zs, ts = np.meshgrid(
+                grid.x_mm.values(), grid.z_mm.values(), grid.theta_deg.values(), indexing="ij"
+            )
             geo = self.grasp_geometry(pose, xs, zs, ts)
             p = ph.grasp_odds(st, geo).p_one
             i = int(np.argmax(p))

@@ -80,7 +80,7 @@ class CameraTactileConfig(TactileConfig):
     grid: tuple[int, int] = (3, 5)
     """Rows and columns of tiles in the stitched image."""
     tile_size: tuple[int, int] | None = None
-    """Size (w, h) every tile is resized to before stitching; none uses the first tile's size."""
+    """Size (w, h) each tile is resized to; none: the first tile's, shrunk so the mosaic's longer side is <= 160 px."""
     span_mm: tuple[float, float] = (20.0, 20.0)
     """Extent of the stitched image along its rows (alpha) and columns (beta), mm: sets mm per pixel."""
     flow: Literal["dis", "farneback"] = "dis"
@@ -89,7 +89,7 @@ class CameraTactileConfig(TactileConfig):
     """Field channel 2: relative brightness change after motion compensation, flow divergence, |flow|, or 0."""
     gamma_gain: float = 4.0
     """Scale of channel 2 into mm: per unit of relative brightness, per unit divergence, or per mm of |flow|."""
-    blur_sigma_px: float = Field(2.0, ge=0)
+    blur_sigma_px: float = Field(4.0, ge=0)
     """Gaussian smoothing of the brightness ratio and divergence, stitched-image pixels."""
     reference_frames: int = Field(3, ge=1)
     """Frames averaged into the no-contact reference."""

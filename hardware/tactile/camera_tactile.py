@@ -32,6 +32,8 @@ from hardware.tactile.base import FIELD_SHAPE, CameraTactileConfig, Finger, Tact
 
 log = logging.getLogger(__name__)
 
+MAX_MOSAIC_PX = 160
+"""Longer side of the mosaic when tile_size is not given."""
 NORM_SIGMA_PX = 8.0
 """Scale of the local contrast normalisation before flow (larger than the pattern, smaller than the load)."""
 
@@ -62,9 +64,13 @@ class TactilePipeline:
     def __init__(self, cfg: CameraTactileConfig, spec: TactileCameraSpec) -> None:
         self.cfg = cfg
         self.spec = spec
-        x, y, w, h = cfg.tiles[0]
-        self.tile_size = cfg.tile_size if cfg.tile_size is not None else (w, h)
+        _, _, w, h = cfg.tiles[0]
         rows, cols = cfg.grid
+        if cfg.tile_size is not None:
+            self.tile_size = cfg.tile_size
+        else:
+            shrink = min(1.0, MAX_MOSAIC_PX / max(rows * h, cols * w))
+            self.tile_size = (max(4, round(w * shrink)), max(4, round(h * shrink)))
         tw, th = self.tile_size
         mh, mw = rows * th, cols * tw
         if spec.rot90 % 2:
@@ -75,7 +81,7 @@ class TactilePipeline:
         self._reference: np.ndarray | None = None
         self._reference_norm: np.ndarray | None = None
         if cfg.flow == "dis":
-            self._dis = cv2.DISOpticalFlow_create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
+            self._dis = cv2.DISOpticalFlow.create(cv2.DISOPTICAL_FLOW_PRESET_MEDIUM)
             self._dis.setFinestScale(0)
             self._dis.setVariationalRefinementIterations(10)
 
@@ -129,11 +135,12 @@ class TactilePipeline:
         if self._reference_norm is None:
             raise HardwareError("tactile: no reference frame yet")
         cur = self.normalise(mosaic)
+        empty = np.zeros((*cur.shape, 2), dtype=np.float32)
         if self.cfg.flow == "dis":
-            f = self._dis.calc(self._reference_norm, cur, None)
+            f = self._dis.calc(self._reference_norm, cur, empty)
         else:
-            f = cv2.calcOpticalFlowFarneback(self._reference_norm, cur, None, 0.5, 3, 15, 5, 5, 1.1, 0)
-        return np.ascontiguousarray(f[..., ::-1])
+            f = cv2.calcOpticalFlowFarneback(self._reference_norm, cur, empty, 0.5, 3, 15, 5, 5, 1.1, 0)
+        return np.ascontiguousarray(np.asarray(f)[..., ::-1])
 
     def field(self, raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(25x25x3 deformation field in mm, oriented uint8 mosaic) of one raw frame."""
@@ -168,8 +175,11 @@ class TactilePipeline:
         assert self._reference is not None
         h, w = mosaic.shape
         gy, gx = np.mgrid[0:h, 0:w].astype(np.float32)
-        back = cv2.remap(mosaic, gx + flow[..., 1], gy + flow[..., 0], cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        ratio = blur(back) / np.maximum(blur(self._reference), 1.0) - 1.0
+        sx, sy = gx + flow[..., 1], gy + flow[..., 0]
+        back = cv2.remap(mosaic, sx, sy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        # pixels whose material left the mosaic have no counterpart: leave them out of both averages
+        valid = ((sx >= 0) & (sx <= w - 1) & (sy >= 0) & (sy <= h - 1)).astype(np.float32)
+        ratio = blur(back * valid) / np.maximum(blur(self._reference * valid), 1.0) - 1.0
         return cv2.resize(ratio * gain, (n, n), interpolation=cv2.INTER_AREA).astype(np.float32)
 
 

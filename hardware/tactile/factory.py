@@ -2,16 +2,31 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
-from hardware.tactile.base import Finger, Tactile, TactileConfig
+from hardware.tactile.base import CameraTactileConfig, Finger, Tactile, TactileConfig
 
 if TYPE_CHECKING:
     from hardware.sim.world import SimWorld
+    from hardware.tactile.camera_tactile import Capture
 
 
-def make_tactile(cfg: TactileConfig, world: SimWorld | None, finger: Finger) -> Tactile:
-    """Build the device; the sim needs the cell's shared SimWorld."""
+def make_tactile(
+    cfg: TactileConfig,
+    world: SimWorld | None,
+    finger: Finger,
+    capture: Capture | None = None,
+    is_open: Callable[[], bool] | None = None,
+) -> Tactile:
+    """Build the device; the sim needs the cell's shared SimWorld.
+
+    A camera sensor may get an injected capture, and is_open (finger deflated now?) for reference refresh.
+    """
+    if isinstance(cfg, CameraTactileConfig):
+        from hardware.tactile.camera_tactile import CameraTactile
+
+        return CameraTactile(cfg, finger, capture, is_open)
     if cfg.kind == "sim":
         from hardware.tactile.sim import SimTactile
 

@@ -62,6 +62,7 @@ class PlainSB3:
 
     def __init__(self, cfg: SACConfig, variant: Variant, episodes: list[Episode]) -> None:
         from stable_baselines3 import SAC
+        from stable_baselines3.common.buffers import DictReplayBuffer
         from stable_baselines3.common.logger import configure
 
         self.models: dict[str, Any] = {}
@@ -80,11 +81,14 @@ class PlainSB3:
                 verbose=0,
             )
             m.set_logger(configure(None, []))
+            buf = m.replay_buffer
+            if not isinstance(buf, DictReplayBuffer):
+                raise TypeError("MultiInputPolicy must come with a DictReplayBuffer")
             for ep in episodes:
                 obs = ep.outer_obs if loop == "outer" else ep.inner_obs
                 act = ep.outer_raw if loop == "outer" else ep.inner_raw
                 o = {k: v[None] for k, v in obs.as_dict().items()}
-                m.replay_buffer.add(o, o, act[None], np.array([ep.reward]), np.array([True]), [{}])
+                buf.add(o, o, act[None], np.array([ep.reward]), np.array([True]), [{}])
             self.models[loop] = m
 
     def train(self, steps: int) -> None:
@@ -98,7 +102,9 @@ def _rate(fn: Any, steps: int) -> float:
     return steps / (time.perf_counter() - t)
 
 
-def measure(variant: str | Variant, cfg: SACConfig, *, blocks: int, steps: int, episodes: int) -> dict[str, Any]:
+def measure(
+    variant: str | Variant, cfg: SACConfig, *, blocks: int, steps: int, episodes: int
+) -> dict[str, Any]:
     """Median updates/s of ours and of plain SB3 over alternating blocks of ``steps`` updates."""
     from learner.trainer import DualSAC
 

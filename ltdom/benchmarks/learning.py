@@ -15,6 +15,7 @@ import json
 import math
 import os
 import time
+import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -23,17 +24,15 @@ from typing import Any
 import numpy as np
 import yaml
 
-from actor.episode import run_trial
-from hardware.cell import Cell, SceneInfo
-from hardware.factory import CellConfig, build_cell
+from hardware.factory import CellConfig
 from shared.config import ConfigError, SACConfig
-from shared.messages import Mode, PolicyParams, RewardReply
+from shared.messages import Episode, Mode, Observation, PolicyParams, SceneTags
 from shared.networks import Variant, parse_variant
 from shared.policy import DualPolicy
-from shared.spaces import Selection
+from shared.spaces import OBS_SHAPES, Selection, aux_inner, aux_outer, discretize, select
 
-TRAIN_MATERIALS = ("printer_paper", "winter_fabric")
-"""The paper's two training environments (Results, first paragraph)."""
+TRAIN_OBJECTS = ("book", "winter_fabric")
+"""The paper's two training environments: a printer-paper book and a winter-fabric booklet (Results)."""
 EVAL_SEED_OFFSET = 10_000
 """Evaluation cells are seeded apart from training cells so that no stack is seen twice."""
 
@@ -51,32 +50,37 @@ class Scenario:
 
     @property
     def material(self) -> str:
-        return str(self.sim.get("material", "printer_paper"))
+        """The object (a stack name of the sim)."""
+        return str(self.sim.get("material", "book"))
 
 
-#: The paper's test objects (Fig. 4, Fig. 6D) by the names the sim uses, and the group each belongs to.
+#: The paper's test objects (Fig. 4, Fig. 6D) by the sim's object names (hardware.sim.stacks.STACKS).
 PAPER_OBJECTS: tuple[tuple[str, str], ...] = (
-    ("printer_paper", "train"),
-    ("winter_fabric", "train"),
+    ("book", "train"),  # printer-paper book
+    ("winter_fabric", "train"),  # winter suit fabric booklet
+    ("printer_paper", "unseen"),  # loose printer-paper sheets (emptying a paper box)
     ("coated_paper", "unseen"),
     ("plastic_paper", "unseen"),
-    ("hotel_towel", "unseen"),
-    ("t_shirt", "unseen"),
     ("summer_fabric", "unseen"),
+    ("towel", "unseen"),  # hotel towels
+    ("tshirt", "unseen"),
+    ("hybrid_fabric", "hybrid"),  # fabric swatches with paper spec sheets
+    ("pancakes", "hybrid"),  # pancake wraps with baking paper
 )
 PAPER_TILTS = (30.0, 60.0)
-PAPER_SIZES = {"small": (105.0, 148.0), "large": (420.0, 594.0)}  # A6 and A2 next to the default A4
+SIZE_OBJECTS = ("book", "towel", "tshirt")  # the size table: printer paper A6/A2, towels, T-shirts
+SIZES = ("small", "large")  # next to the default medium
 
 
-def known_materials() -> set[str]:
-    from hardware.sim.world import MATERIALS
+def known_objects() -> set[str]:
+    from hardware.sim.stacks import STACKS
 
-    return set(MATERIALS)
+    return set(STACKS)
 
 
-def default_scenarios(materials: Iterable[str] | None = None) -> tuple[list[Scenario], list[str]]:
-    """The paper's evaluation grid restricted to what the sim knows; returns (scenarios, skipped names)."""
-    known = set(materials) if materials is not None else known_materials()
+def default_scenarios(objects: Iterable[str] | None = None) -> tuple[list[Scenario], list[str]]:
+    """The paper's evaluation grid restricted to the objects the sim knows; returns (scenarios, skipped)."""
+    known = set(objects) if objects is not None else known_objects()
     out: list[Scenario] = []
     skipped: list[str] = []
     for name, group in PAPER_OBJECTS:
@@ -84,48 +88,66 @@ def default_scenarios(materials: Iterable[str] | None = None) -> tuple[list[Scen
             out.append(Scenario(name, {"material": name}, group))
         else:
             skipped.append(name)
-    for m in TRAIN_MATERIALS:
-        if m not in known:
-            continue
-        for tilt in PAPER_TILTS:
-            out.append(Scenario(f"{m}@tilt{int(tilt)}", {"material": m, "tilt_deg": tilt}, f"tilt{int(tilt)}"))
-    if "printer_paper" in known:
-        for label, size in PAPER_SIZES.items():
-            out.append(
-                Scenario(f"printer_paper@{label}", {"material": "printer_paper", "stack_size_mm": size}, "size")
-            )
+    for m in TRAIN_OBJECTS:
+        if m in known:
+            for tilt in PAPER_TILTS:
+                out.append(
+                    Scenario(f"{m}@tilt{int(tilt)}", {"material": m, "tilt_deg": tilt}, f"tilt{int(tilt)}")
+                )
+    for m in SIZE_OBJECTS:
+        if m in known:
+            for size in SIZES:
+                out.append(Scenario(f"{m}@{size}", {"material": m, "size": size}, "size"))
     return out, skipped
 
 
-def register_materials(spec: Mapping[str, Any]) -> list[str]:
-    """Add the scenario file's materials to the sim: each is a known ``base`` with some constants changed."""
-    from hardware.sim.world import MATERIALS
+def _tuples(v: Any) -> Any:
+    return tuple(_tuples(x) for x in v) if isinstance(v, list) else v
 
+
+def _register(kind: str, registry: dict[str, Any], spec: Mapping[str, Any], default_base: str) -> list[str]:
     added = []
     for name, fields in spec.items():
         if not isinstance(fields, Mapping):
-            raise ConfigError(f"materials.{name}: expected a mapping of constants")
-        fields = dict(fields)
-        base = str(fields.pop("base", "printer_paper"))
-        if base not in MATERIALS:
-            raise ConfigError(f"materials.{name}.base: unknown material {base!r}; known: {', '.join(MATERIALS)}")
-        known_fields = {f.name for f in dataclasses.fields(MATERIALS[base])}
+            raise ConfigError(f"{kind}.{name}: expected a mapping")
+        fields = {k: _tuples(v) for k, v in fields.items()}
+        base = str(fields.pop("base", default_base))
+        if base not in registry:
+            raise ConfigError(f"{kind}.{name}.base: unknown {base!r}; known: {', '.join(registry)}")
+        known_fields = {f.name for f in dataclasses.fields(registry[base])} - {"name"}
         bad = sorted(set(fields) - known_fields)
         if bad:
-            raise ConfigError(f"materials.{name}: unknown constants {bad}; known: {sorted(known_fields)}")
+            raise ConfigError(f"{kind}.{name}: unknown fields {bad}; known: {sorted(known_fields)}")
         try:
-            MATERIALS[str(name)] = dataclasses.replace(MATERIALS[base], **fields)
+            registry[str(name)] = dataclasses.replace(registry[base], name=str(name), **fields)
         except (TypeError, ValueError) as exc:
-            raise ConfigError(f"materials.{name}: {exc}") from None
+            raise ConfigError(f"{kind}.{name}: {exc}") from None
         added.append(str(name))
     return added
 
 
-def load_scenarios(path: Path) -> list[Scenario]:
-    """Read a scenario file: optional ``materials`` (new materials) and a list of ``scenarios``.
+def register_objects(materials: Mapping[str, Any], stacks: Mapping[str, Any]) -> list[str]:
+    """Add a scenario file's materials and objects to the sim: each is a known ``base`` with fields changed.
 
-    Each scenario has a ``name``, a ``material`` (or any SimConfig field under ``sim``), optional ``tilt_deg``
-    and ``group``. Errors are one line naming the entry.
+    A new material needs an object to appear in: a stack whose ``pattern`` lists material names.
+    """
+    from hardware.sim.materials import MATERIALS
+    from hardware.sim.stacks import STACKS
+
+    added = _register("materials", MATERIALS, materials, "printer_paper")
+    added += _register("stacks", STACKS, stacks, "book")
+    for name in stacks:
+        missing = [m for m in STACKS[str(name)].pattern if m not in MATERIALS]
+        if missing:
+            raise ConfigError(f"stacks.{name}.pattern: unknown materials {missing}")
+    return added
+
+
+def load_scenarios(path: Path) -> list[Scenario]:
+    """Read a scenario file: optional ``materials`` and ``stacks`` (new objects) and a list of ``scenarios``.
+
+    Each scenario has a ``name``, a ``material`` (the object: a stack name), optional ``tilt_deg``, ``group``
+    and ``sim`` (any other SimConfig field: size, stack_layers, wear, ...). Errors are one line naming the entry.
     """
     try:
         doc = yaml.safe_load(path.read_text())
@@ -135,10 +157,10 @@ def load_scenarios(path: Path) -> list[Scenario]:
         raise ConfigError(f"scenario file {path} is not valid YAML: {' '.join(str(exc).split())}") from None
     if not isinstance(doc, Mapping) or not isinstance(doc.get("scenarios"), list) or not doc["scenarios"]:
         raise ConfigError(f"scenario file {path} needs a non-empty 'scenarios' list")
-    extra = set(doc) - {"materials", "scenarios"}
+    extra = set(doc) - {"materials", "stacks", "scenarios"}
     if extra:
         raise ConfigError(f"scenario file {path}: unknown top-level keys {sorted(extra)}")
-    register_materials(doc.get("materials") or {})
+    register_objects(doc.get("materials") or {}, doc.get("stacks") or {})
     out: list[Scenario] = []
     for i, entry in enumerate(doc["scenarios"]):
         if not isinstance(entry, Mapping) or "name" not in entry:
@@ -168,12 +190,10 @@ def cell_config(scn: Scenario, seed: int) -> CellConfig:
     try:
         sim = SimConfig.model_validate({**scn.sim, "seed": seed})
     except ValidationError as exc:
-        raise ConfigError("; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())) from None
+        raise ConfigError(
+            "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        ) from None
     return CellConfig(sim=sim)
-
-
-def make_cell(scn: Scenario, seed: int, cell_id: str = "eval") -> Cell:
-    return build_cell(cell_config(scn, seed), cell_id)
 
 
 # ---------------------------------------------------------------- statistics
@@ -231,36 +251,123 @@ class Tally:
         }
 
 
-def sim_reward(episode_id: str, scene: SceneInfo, layers: int | None, _color: np.ndarray) -> RewardReply:
-    """Reward from the sim's layer count: 1 for exactly one layer lifted."""
-    return RewardReply(episode_id, float(layers == 1), layers, None, False, "sim layer count", 1.0)
+def _blank(aux: np.ndarray) -> Observation:
+    """A sensorless observation: what the position-based policy (PB) is given besides its pose."""
+    return Observation.from_dict({**{k: np.zeros(s, np.float32) for k, s in OBS_SHAPES.items()}, "aux": aux})
+
+
+class SimCell:
+    """One simulated cell running the actor's trial sequence the fast way (hardware.sim.trial).
+
+    The runner mirrors actor.episode.run_trial (slip with a 3 mm standoff, sense, outer then inner loop,
+    S5 discretization, grasp, lift, count layers) without rendering the full frame; it recycles the stack
+    when it runs out. The position-based variant (PB) skips sensing and starts from the pre-measured height.
+    """
+
+    def __init__(self, scn: Scenario, seed: int, cell_id: str) -> None:
+        from hardware.sim.trial import SimTrialRunner
+
+        self.scenario = scn
+        self.cell_id = cell_id
+        self.runner = SimTrialRunner(cell_config(scn, seed).sim, cell_id=cell_id)
+        self.seq = 0
+
+    def close(self) -> None:
+        self.runner.close()
+
+    def __enter__(self) -> SimCell:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def layer_material(self) -> str:
+        w = self.runner.world
+        return str(w.layers.material[min(w.layer_index, w.n_layers - 1)].name)
+
+    def trial(self, policy: DualPolicy, mode: Mode) -> tuple[Episode, str]:
+        """One trial; returns the episode (reward = exactly one layer) and the top layer's material."""
+        det = mode is Mode.EVAL
+        w = self.runner.world
+        scene = w.scene()
+        material = self.layer_material()
+        started = time.time()
+        if policy.variant is Variant.PB:
+            got: dict[str, Any] = {}
+
+            def action(_world: Any, _pose: Any) -> tuple[float, float, float]:
+                outer_obs = _blank(aux_outer())
+                outer_raw = policy.act("outer", outer_obs, det)
+                sel = select(float(outer_raw[0]))
+                inner_obs = _blank(aux_inner(sel))
+                inner_raw = policy.act("inner", inner_obs, det)
+                cmd = discretize(inner_raw, sel)
+                got.update(
+                    outer_obs=outer_obs,
+                    outer_raw=outer_raw,
+                    sel=sel,
+                    inner_obs=inner_obs,
+                    inner_raw=inner_raw,
+                )
+                got["cmd"] = cmd
+                return cmd.x_mm, cmd.z_mm, cmd.theta_deg
+
+            res = self.runner.run_blind(action, height="pre_measured")
+            outer_obs, outer_raw, sel, inner_obs, inner_raw = (
+                got["outer_obs"],
+                got["outer_raw"],
+                got["sel"],
+                got["inner_obs"],
+                got["inner_raw"],
+            )
+            command = got["cmd"].as_array()
+            layers, reward = res.layers, res.reward
+        else:
+            o_obs, outer_raw, i_obs, inner_raw, reward, info = self.runner.run(
+                lambda o: policy.act("outer", Observation.from_dict(o), det),
+                lambda o: policy.act("inner", Observation.from_dict(o), det),
+            )
+            outer_obs, inner_obs = Observation.from_dict(o_obs), Observation.from_dict(i_obs)
+            sel = Selection(int(info["selection"]))  # type: ignore[call-overload]
+            command = discretize(inner_raw, sel).as_array()
+            layers = int(info["layers"])  # type: ignore[call-overload]
+        self.seq += 1
+        ep = Episode(
+            cell_id=self.cell_id,
+            episode_id=str(uuid.uuid4()),
+            seq=self.seq,
+            policy_version=policy.version or 0,
+            mode=mode,
+            scene=SceneTags(scene.material, scene.stack_id, scene.tilt_deg, scene.layer_index),
+            outer_obs=outer_obs,
+            outer_raw=np.clip(np.asarray(outer_raw, np.float32).reshape(1), -1, 1),
+            selection=int(sel),
+            inner_obs=inner_obs,
+            inner_raw=np.clip(np.asarray(inner_raw, np.float32).reshape(4), -1, 1),
+            command=command,
+            executed=command,
+            reward=float(reward),
+            layers_lifted=int(layers),
+            started_at=started,
+            finished_at=time.time(),
+        )
+        return ep, material
 
 
 def run_trials(
-    cell: Cell, policy: DualPolicy, n: int, mode: Mode, tally: Tally, on_episode: Callable[..., None] | None = None
+    cell: SimCell,
+    policy: DualPolicy,
+    n: int,
+    mode: Mode,
+    tally: Tally,
+    on_episode: Callable[[Episode], None] | None = None,
 ) -> None:
-    """``n`` trials on ``cell``; recycles the stack when the trial says so; an aborted trial is retried."""
-    seq = 0
-    aborts_in_row = 0
-    while tally.trials < n:
-        try:
-            trial = run_trial(cell, policy, cell_id=cell.cell_id, seq=seq, mode=mode, reward_fn=sim_reward)
-        except Exception as exc:
-            cell.safe_stop()
-            tally.aborted += 1
-            aborts_in_row += 1
-            if aborts_in_row >= 20:
-                raise RuntimeError(f"cell {cell.cell_id}: 20 trials in a row aborted, last: {exc}") from exc
-            cell.recycler.reset()
-            continue
-        aborts_in_row = 0
-        seq += 1
-        ep = trial.episode
-        tally.add(ep.layers_lifted, ep.selection, ep.scene.material)
+    """``n`` trials on ``cell``, counted into ``tally``; ``on_episode`` sees every episode."""
+    for _ in range(n):
+        ep, material = cell.trial(policy, mode)
+        tally.add(ep.layers_lifted, ep.selection, material)
         if on_episode is not None:
             on_episode(ep)
-        if trial.reset:
-            cell.recycler.reset()
 
 
 def evaluate(
@@ -270,9 +377,9 @@ def evaluate(
     out: dict[str, dict[str, Any]] = {}
     for k, scn in enumerate(scenarios):
         tally = Tally()
-        with make_cell(scn, EVAL_SEED_OFFSET + 97 * seed + k, "eval") as cell:
+        with SimCell(scn, EVAL_SEED_OFFSET + 97 * seed + k, "eval") as cell:
             run_trials(cell, policy, trials, Mode.EVAL, tally)
-        out[scn.name] = {"group": scn.group, "material": scn.material, **tally.summary()}
+        out[scn.name] = {"group": scn.group, "object": scn.material, **tally.summary()}
     return out
 
 
@@ -288,11 +395,11 @@ class Curve:
     coarse: list[int] = field(default_factory=list)
 
     def binned(self, width: int) -> dict[str, Any]:
-        """Success and coarse share per block of ``width`` episodes, overall and per material."""
-        out: dict[str, Any] = {"episodes": [], "success": [], "coarse_share": [], "by_material": {}}
+        """Success and coarse share per block of ``width`` episodes, overall and per object."""
+        out: dict[str, Any] = {"episodes": [], "success": [], "coarse_share": [], "by_object": {}}
         mats = sorted(set(self.material))
         for m in mats:
-            out["by_material"][m] = []
+            out["by_object"][m] = []
         for start in range(0, len(self.reward), width):
             end = min(start + width, len(self.reward))
             r = self.reward[start:end]
@@ -301,13 +408,18 @@ class Curve:
             out["coarse_share"].append(float(np.mean(self.coarse[start:end])))
             for m in mats:
                 rm = [x for x, mm in zip(r, self.material[start:end], strict=True) if mm == m]
-                out["by_material"][m].append(float(np.mean(rm)) if rm else None)
+                out["by_object"][m].append(float(np.mean(rm)) if rm else None)
         return out
 
 
 def publish(sac: Any, version: int, policies: Sequence[DualPolicy]) -> None:
+    """What the learner does every ``publish_every_updates``: actor weights as PolicyParams to each cell."""
     params = PolicyParams.build(
-        version, sac.actor_arrays(), variant=policies[0].wire_variant, updates=sac.updates, created_at=time.time()
+        version,
+        sac.actor_arrays(),
+        variant=policies[0].wire_variant,
+        updates=sac.updates,
+        created_at=time.time(),
     )
     for p in policies:
         p.load(params)
@@ -319,16 +431,16 @@ def train_variant(
     episodes: int,
     *,
     sac_cfg: SACConfig | None = None,
-    materials: Sequence[str] = TRAIN_MATERIALS,
+    objects: Sequence[str] = TRAIN_OBJECTS,
     publish_every_updates: int = 15,
     eval_at: Sequence[int] = (),
     on_eval: Callable[[int, DualPolicy], None] | None = None,
     progress: Callable[[int, float], None] | None = None,
     sim_overrides: Mapping[str, Any] | None = None,
 ) -> tuple[Any, Curve, float]:
-    """Train a fresh learner on one cell per material, episodes interleaved; returns (learner, curve, seconds).
+    """Train a fresh learner on one cell per object, episodes interleaved; returns (learner, curve, seconds).
 
-    ``on_eval(episodes_done, policy)`` is called with a deterministic copy of the current policy at each
+    ``on_eval(episodes_done, policy)`` is called with an actor-side copy of the current policy at each
     count in ``eval_at``.
     """
     from learner.trainer import DualSAC
@@ -337,27 +449,21 @@ def train_variant(
     cfg = (sac_cfg or SACConfig()).model_copy(update={"seed": seed})
     sac = DualSAC(cfg, v)
     cells = [
-        make_cell(Scenario(m, {"material": m, **(sim_overrides or {})}), seed, f"c{i}")
-        for i, m in enumerate(materials)
+        SimCell(Scenario(m, {"material": m, **(sim_overrides or {})}), seed, f"c{i}")
+        for i, m in enumerate(objects)
     ]
     actors = [DualPolicy(cfg, seed=1000 * seed + i + 1, variant=v) for i in range(len(cells))]
     version = 0
     publish(sac, version, actors)
     published_at = 0
     curve = Curve()
-    tallies = [Tally() for _ in cells]
     t0 = time.perf_counter()
     pending = sorted(set(eval_at))
     try:
-        for c in cells:
-            c.__enter__()
         for e in range(episodes):
             i = e % len(cells)
-            target = tallies[i].trials + 1
-            stored: list[Any] = []
-            run_trials(cells[i], actors[i], target, Mode.TRAIN, tallies[i], stored.append)
-            ep = stored[-1]
-            reward = float(ep.reward if ep.reward is not None else 0.0)
+            ep, _ = cells[i].trial(actors[i], Mode.TRAIN)
+            reward = float(ep.reward or 0.0)
             sac.add(ep, reward)
             curve.material.append(ep.scene.material)
             curve.reward.append(reward)
@@ -375,7 +481,7 @@ def train_variant(
                 progress(e + 1, time.perf_counter() - t0)
     finally:
         for c in cells:
-            c.__exit__(None, None, None)
+            c.close()
     return sac, curve, time.perf_counter() - t0
 
 
@@ -386,13 +492,6 @@ def snapshot(sac: Any, cfg: SACConfig, variant: Variant) -> DualPolicy:
         PolicyParams.build(0, sac.actor_arrays(), variant=p.wire_variant, updates=sac.updates, created_at=0.0)
     )
     return p
-
-
-def random_policy(cfg: SACConfig, variant: Variant, seed: int) -> DualPolicy:
-    """An untrained policy acting stochastically: the random baseline, explored as training starts."""
-    from learner.trainer import DualSAC
-
-    return snapshot(DualSAC(cfg.model_copy(update={"seed": seed}), variant), cfg, variant)
 
 
 # ---------------------------------------------------------------- the benchmark
@@ -407,6 +506,7 @@ class BenchOptions:
     at: int = 600
     curve_bin: int = 50
     scenarios: list[Scenario] | None = None
+    scenario_file: Path | None = None
     checkpoint_dir: Path | None = None
     sac: SACConfig = field(default_factory=SACConfig)
 
@@ -448,7 +548,8 @@ def aggregate(runs: list[dict[str, Any]], curve_bin: int) -> dict[str, Any]:
         "at_600": _mean_over(runs, "at"),
         "coarse_share": {v: {m: float(np.mean(x)) for m, x in d.items()} for v, d in coarse.items()},
         "failures": {
-            v: {s: {k: float(np.mean(x)) for k, x in d.items()} for s, d in sc.items()} for v, sc in fails.items()
+            v: {s: {k: float(np.mean(x)) for k, x in d.items()} for s, d in sc.items()}
+            for v, sc in fails.items()
         },
         "curves": curves,
         "curve_bin": curve_bin,
@@ -493,13 +594,28 @@ def run_one(opts: BenchOptions, variant: Variant, seed: int, log: Callable[[str]
     return record
 
 
+def _worker(opts: BenchOptions, variant: Variant, seed: int) -> dict[str, Any]:
+    """One run in a fresh process: one torch thread; a scenario file's objects registered again."""
+    import sys
+
+    import torch
+
+    torch.set_num_threads(1)
+    if opts.scenario_file is not None:
+        opts.scenarios = load_scenarios(opts.scenario_file)
+    return run_one(opts, variant, seed, lambda m: print(m, file=sys.stderr, flush=True))
+
+
 def run(
     opts: BenchOptions,
     out: Path | None,
     log: Callable[[str], None] = print,
     resume: bool = False,
+    jobs: int = 1,
 ) -> dict[str, Any]:
     """All variants x seeds, in seed-major order so that a first seed of every variant comes early.
+
+    With ``jobs`` > 1 the runs go to that many processes (one torch thread each).
 
     The JSON is rewritten after every run, so a long benchmark in the background shows how far it got.
     """
@@ -523,7 +639,11 @@ def run(
         "scenarios": [{"name": s.name, "group": s.group, "sim": dict(s.sim)} for s in scenarios],
         "skipped_objects": skipped,
         "sac": opts.sac.model_dump(),
-        "machine": {"platform": platform.platform(), "cpus": os.cpu_count(), "torch_threads": torch.get_num_threads()},
+        "machine": {
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "torch_threads": torch.get_num_threads(),
+        },
     }
     result: dict[str, Any] = {}
 
@@ -537,16 +657,27 @@ def run(
             os.replace(tmp, out)
 
     t0 = time.perf_counter()
-    for seed in range(opts.seeds):
-        for v in opts.variants:
-            if (v.value, seed) in done:
-                continue
+    todo = [(v, seed) for seed in range(opts.seeds) for v in opts.variants if (v.value, seed) not in done]
+
+    def finished(r: dict[str, Any]) -> None:
+        runs.append(r)
+        fin = {k: round(x["success"], 3) for k, x in r["final"].items()}
+        log(f"{r['variant']} seed {r['seed']}: trained in {r['train_s']:.0f} s; final {fin}")
+        write(False)
+
+    if jobs <= 1:
+        for v, seed in todo:
             log(f"training {v.value} seed {seed} ({opts.episodes} episodes)")
-            runs.append(run_one(opts, v, seed, log))
-            r = runs[-1]
-            fin = {k: round(x["success"], 3) for k, x in r["final"].items()}
-            log(f"{v.value} seed {seed}: trained in {r['train_s']:.0f} s; final {fin}")
-            write(False)
+            finished(run_one(opts, v, seed, log))
+    else:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        log(f"{len(todo)} runs on {jobs} processes")
+        with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+            futures = [pool.submit(_worker, opts, v, seed) for v, seed in todo]
+            for f in as_completed(futures):
+                finished(f.result())
     write(True)
     log(f"learning benchmark done in {time.perf_counter() - t0:.0f} s")
     return result
@@ -573,7 +704,9 @@ def plot_heatmap(final: Mapping[str, Mapping[str, float]], path: Path, title: st
         for j in range(len(cols)):
             if not np.isnan(grid[i, j]):
                 val = grid[i, j] * 100
-                ax.text(j, i, f"{val:.0f}", ha="center", va="center", color="w" if val < 60 else "k", fontsize=8)
+                ax.text(
+                    j, i, f"{val:.0f}", ha="center", va="center", color="w" if val < 60 else "k", fontsize=8
+                )
     fig.colorbar(im, ax=ax, label="success %")
     ax.set_title(title, fontsize=10)
     fig.tight_layout()

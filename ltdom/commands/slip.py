@@ -13,7 +13,8 @@ from rich.console import Console
 app = typer.Typer(no_args_is_help=True, help="The slip module: train, evaluate, show.")
 
 WeightsOpt = Annotated[
-    Path | None, typer.Option("--weights", "-w", help="Slip network weights (default: the committed network).")
+    Path | None,
+    typer.Option("--weights", "-w", help="Slip network weights (default: the committed network)."),
 ]
 
 
@@ -29,22 +30,32 @@ def _prefs(items: list[str]) -> dict[str, str]:
 
 @app.command()
 def train(
-    out: Annotated[Path, typer.Option(help="Run directory; an existing one is resumed.")] = Path("runs/slip/default"),
+    out: Annotated[Path, typer.Option(help="Run directory; an existing one is resumed.")] = Path(
+        "runs/slip/default"
+    ),
     annotations: Annotated[
-        list[Path] | None, typer.Option("--annotations", "-a", help="Annotation directory (repeat; later ones override by scene id).")
+        list[Path] | None,
+        typer.Option(
+            "--annotations", "-a", help="Annotation directory (repeat; later ones override by scene id)."
+        ),
     ] = None,
     images: Annotated[int, typer.Option(min=1, help="Training images.")] = 2000,
-    synthetic_share: Annotated[float, typer.Option(min=0.0, max=1.0, help="Share of images rendered fresh.")] = 0.5,
+    synthetic_share: Annotated[
+        float, typer.Option(min=0.0, max=1.0, help="Share of images rendered fresh.")
+    ] = 0.5,
     synthetic_kinds: Annotated[
         str, typer.Option(help="Comma-separated kinds the renderers draw (book,shirt,pancake,bag).")
     ] = "book,shirt,pancake,bag",
     epochs: Annotated[float, typer.Option(min=0.01, help="Passes over the training set.")] = 6.0,
     minutes: Annotated[float, typer.Option(min=0.1, help="Training time budget for this invocation.")] = 28.0,
-    init: Annotated[Path | None, typer.Option(help="Start from these weights (learn a new preference).")] = None,
+    init: Annotated[
+        Path | None, typer.Option(help="Start from these weights (learn a new preference).")
+    ] = None,
     threads: Annotated[int, typer.Option(min=1, help="CPU threads.")] = 2,
     seed: Annotated[int, typer.Option(help="Seed of the training set and batches.")] = 0,
     install: Annotated[
-        Path | None, typer.Option(help="Copy the trained weights here when done (e.g. the default weights path).")
+        Path | None,
+        typer.Option(help="Copy the trained weights here when done (e.g. the default weights path)."),
     ] = None,
 ) -> None:
     """Train the slip network (Adam, lr 1e-3, BCE) with a progress bar; rerun the same command to resume."""
@@ -103,13 +114,19 @@ def evaluate(
     scenes: Annotated[int, typer.Option(min=1, help="Held-out scenes to render and score.")] = 200,
     kinds: Annotated[str, typer.Option(help="Comma-separated kinds.")] = "book,shirt,pancake,bag",
     preference: Annotated[
-        list[str] | None, typer.Option("--preference", "-p", help="KIND=PREFERENCE to score against (e.g. shirt=collar).")
+        list[str] | None,
+        typer.Option("--preference", "-p", help="KIND=PREFERENCE to score against (e.g. shirt=collar)."),
     ] = None,
     compare: Annotated[
-        list[str] | None, typer.Option(help="KIND=PREFERENCE: also report how often the point is nearer the new rule.")
+        list[str] | None,
+        typer.Option(help="KIND=PREFERENCE: also report how often the point is nearer the new rule."),
     ] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the held-out scenes (training uses other seeds).")] = 10_000,
-    reference: Annotated[bool, typer.Option(help="Use the full-frame reference path instead of the fast one.")] = False,
+    seed: Annotated[
+        int, typer.Option(help="Seed of the held-out scenes (training uses other seeds).")
+    ] = 10_000,
+    reference: Annotated[
+        bool, typer.Option(help="Use the full-frame reference path instead of the fast one.")
+    ] = False,
     threads: Annotated[int, typer.Option(min=1, help="CPU threads.")] = 2,
     as_json: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
     out: Annotated[Path | None, typer.Option(help="Also write the JSON here.")] = None,
@@ -145,7 +162,12 @@ def evaluate(
 
 @app.command()
 def show(
-    image: Annotated[Path, typer.Argument(help="Colour image (with a depth PNG beside it: <stem>_depth.png, mm), or an annotation JSON.")],
+    image: Annotated[
+        Path,
+        typer.Argument(
+            help="Colour image (with a depth PNG beside it: <stem>_depth.png, mm), or an annotation JSON."
+        ),
+    ],
     weights: WeightsOpt = None,
     out: Annotated[Path | None, typer.Option(help="PNG to write (default: <image>_slip.png).")] = None,
 ) -> None:
@@ -169,3 +191,24 @@ def annotate(
     from actor.slip.data import make_annotated_sets
 
     print(json.dumps(make_annotated_sets(root, seed)))
+
+
+def bench_slip(
+    as_json: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
+    out: Annotated[Path | None, typer.Option(help="Also write the JSON here.")] = None,
+    scenes: Annotated[int, typer.Option(min=1, help="Held-out scenes to time.")] = 40,
+    threads: Annotated[int, typer.Option(min=1, help="CPU threads for torch.")] = 2,
+    weights: WeightsOpt = None,
+) -> None:
+    """Slip inference: fast path p50/p99 next to the full-frame reference, and how often they agree (2 px)."""
+    from ltdom.benchmarks.slip import run
+
+    result = run(scenes=scenes, threads=threads, weights=weights)
+    text = json.dumps(result, indent=2)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n")
+    if as_json:
+        print(text)
+    else:
+        Console().print_json(text)

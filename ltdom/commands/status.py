@@ -1,4 +1,6 @@
-"""``ltdom status``: the learner's GET /status as terminal tables (stdlib HTTP, no extra dependency)."""
+"""``ltdom status``: the learner's GET /status as terminal tables (stdlib HTTP, no extra dependency); with
+``--alive NAME`` a Zenoh liveliness check of one service (the compose healthcheck of the reward service and
+the cells)."""
 
 from __future__ import annotations
 
@@ -24,7 +26,9 @@ def fetch_status(url: str, timeout: float = 5.0) -> dict[str, Any]:
         with urllib.request.urlopen(target, timeout=timeout) as resp:
             data = json.loads(resp.read().decode())
     except urllib.error.HTTPError as exc:
-        raise RuntimeError(f"{target} answered {exc.code}: {exc.read().decode(errors='replace')[:200]}") from None
+        raise RuntimeError(
+            f"{target} answered {exc.code}: {exc.read().decode(errors='replace')[:200]}"
+        ) from None
     except (urllib.error.URLError, OSError) as exc:
         reason = getattr(exc, "reason", exc)
         raise RuntimeError(f"cannot reach {target}: {reason}") from None
@@ -51,7 +55,7 @@ def render(data: dict[str, Any], console: Console) -> None:
     """The learner as one table, the cells as another, as `GET /status` has them."""
     lr = data["learner"]
     t = Table(title="learner", show_header=True)
-    for col in ("params", "updates", "buffer", "stored", "duplicates", "ingest/s", "training", "labels"):
+    for col in ("params", "updates", "buffer", "stored", "dups", "ingest/s", "training", "labels"):
         t.add_column(col, justify="right")
     t.add_row(
         f"v{lr['version']}",
@@ -71,7 +75,7 @@ def render(data: dict[str, Any], console: Console) -> None:
         ("cell", "left"),
         ("state", "left"),
         ("mode", "left"),
-        ("last heartbeat", "right"),
+        ("heartbeat", "right"),
         ("episodes", "right"),
         ("success", "right"),
         ("policy", "right"),
@@ -86,7 +90,7 @@ def render(data: dict[str, Any], console: Console) -> None:
             cid,
             state,
             _fmt(cell.get("mode")),
-            "never" if age is None else f"{age:.1f} s ago",
+            "never" if age is None else f"{age:.1f} s",
             str(cell.get("episodes", 0)),
             _fmt(cell.get("success_rate"), pct=True),
             "-" if cell.get("policy_version") is None else f"v{cell['policy_version']}",
@@ -96,14 +100,47 @@ def render(data: dict[str, Any], console: Console) -> None:
     console.print(c)
 
 
+def check_alive(name: str, timeout: float) -> bool:
+    """Whether the service's liveliness token (ltdom/v1/alive/NAME) is visible; Zenoh settings from the
+    environment (LTDOM_ZENOH_MODE, LTDOM_ZENOH_CONNECT), as for every service."""
+    from shared import keys
+    from shared.config import ZenohConfig
+    from shared.zenoh_session import open_session
+
+    with open_session(ZenohConfig()) as session:
+        for reply in session.liveliness().get(keys.alive(name), timeout=timeout):
+            if reply.ok is not None:
+                return True
+    return False
+
+
 def status(
     url: Annotated[
         str | None, typer.Option(help=f"The learner's HTTP API (default ${URL_ENV} or {DEFAULT_URL}).")
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the raw JSON.")] = False,
     watch: Annotated[float, typer.Option(min=0.0, help="Refresh every this many seconds (0: once).")] = 0.0,
+    alive: Annotated[
+        str | None,
+        typer.Option(help="Only check over Zenoh that this service (learner, reward or a cell id) is alive."),
+    ] = None,
+    timeout_s: Annotated[float, typer.Option(min=0.1, help="How long the --alive check waits.")] = 3.0,
 ) -> None:
     """Show the learner and every cell: version, updates, buffer, ingest rate; state, heartbeat, episodes."""
+    if alive is not None:
+        from shared.config import ConfigError
+        from shared.keys import valid_id
+
+        if not valid_id(alive):
+            typer.echo(f"ltdom status: {alive!r} is not a valid service or cell id", err=True)
+            raise typer.Exit(2)
+        try:
+            ok = check_alive(alive, timeout_s)
+        except ConfigError as exc:
+            typer.echo(f"ltdom status: {exc}", err=True)
+            raise typer.Exit(2) from None
+        typer.echo(f"{alive}: {'alive' if ok else 'not seen'}")
+        raise typer.Exit(0 if ok else 1)
     target = url or os.environ.get(URL_ENV) or DEFAULT_URL
     console = Console()
     while True:

@@ -21,6 +21,8 @@ import numpy as np
 
 #: The recogniser's input height; crops are resized to it.
 REC_HEIGHT = 48
+#: Narrower inputs (a lone digit) give the recogniser too few time steps: it then misreads, e.g. 2 as N.
+MIN_REC_WIDTH = 160
 
 
 def _package_root() -> Path:
@@ -80,7 +82,9 @@ class OcrEngine:
         opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
 
         def session(rel: str) -> Any:
-            return ort.InferenceSession(str(root / rel), sess_options=opts, providers=["CPUExecutionProvider"])
+            return ort.InferenceSession(
+                str(root / rel), sess_options=opts, providers=["CPUExecutionProvider"]
+            )
 
         self._det = session(cfg["Det"]["model_path"])
         self._post = DBPostProcess(
@@ -145,7 +149,7 @@ class OcrEngine:
         order = sorted(range(len(crops)), key=lambda i: ratios[i])
         for start in range(0, len(order), batch):
             group = order[start : start + batch]
-            width = max(math.ceil(REC_HEIGHT * max(ratios[i] for i in group)), 32)
+            width = max(math.ceil(REC_HEIGHT * max(ratios[i] for i in group)), MIN_REC_WIDTH)
             x = np.zeros((len(group), 3, REC_HEIGHT, width), dtype=np.float32)
             for j, i in enumerate(group):
                 w = min(width, max(1, math.ceil(REC_HEIGHT * ratios[i])))

@@ -1,10 +1,12 @@
-"""Page numbers: find short, isolated text in the margin, recognise it, and accept it only if it is exactly one
-of the expected identities with a confidence that its one-character neighbours cannot match.
+"""Page numbers: find short, isolated text where the number is expected, recognise it, and accept it only if it
+is exactly one of the expected identities with a confidence that its one-edit neighbours cannot match.
 
-Guards against a wrong identity, in order: a region (when the stack's layout is known), text that is not part
-of a body-text block and has no other text right beside it, an exact match with the greedy reading, a CTC
-posterior against every string one edit away and the other candidates, the upside-down reading agreeing, and
-two different identities in one frame meaning unknown.
+Guards against a wrong identity, in order: the stack's region (where its number appears in the post-grasp
+frame), text that lies clear of the body-text block (its hull grown by a line spacing) and has no other text
+right beside it, an exact match of the greedy reading, a CTC posterior against every string one edit away and
+against the other candidates, without a region (orientation unknown, e.g. a photo) the upside-down reading
+not being another candidate (6 and 9), and two different expected identities (or an expected one beside an
+unexpected confident number) in one frame meaning unknown.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import numpy as np
 from reward.readers.base import Reading, Seen, unknown
 from reward.readers.ocr import OcrEngine, Recognition, TextBox, ctc_log_prob, neighbours
 
+Region = tuple[float, float, float, float]
 _STRIP = "-–—_.,·:;|()[]{}<>\"'*~ "
 _PREFIXES = ("page", "pag.", "pg.", "pg", "p.", "seite", "s.")
 
@@ -38,14 +41,44 @@ def normalise(text: str) -> str:
 
 @dataclass(frozen=True)
 class PageReaderConfig:
-    """Thresholds of the page-number reader (defaults measured with reward/bench.py)."""
+    """Thresholds of the page-number reader (chosen on reward/synth.py frames; see docs/reward.md)."""
 
     min_confidence: float = 0.97
+    """Posterior of the read identity against its one-edit neighbours and the other candidates."""
     min_char_prob: float = 0.6
+    """Every character of the greedy reading at least this probable."""
     min_height_px: float = 9.0
-    isolation: float = 0.5  # free space around a number, in its own box heights
+    """Text boxes lower than this (in the view the detector saw) are ignored."""
+    isolation: float = 0.5
+    """Free space around a page number, in its own box heights."""
+    body_clearance: float = 1.0
+    """A page number lies at least this many body line spacings outside the body-text block."""
     conflict_confidence: float = 0.9
+    """An unexpected number read this surely, where a page number could be, makes the frame unknown."""
+    region_side_px: int = 480
+    """A region is scaled up (at most 2.5x) to about this many pixels on its long side before detection."""
     second_pass: bool = True
+    """When nothing is read, try once more on a contrast-enhanced, enlarged view."""
+
+
+@dataclass(frozen=True)
+class _View:
+    image: np.ndarray
+    offset: tuple[float, float]  # frame position of the view's origin
+    scale: float  # frame pixels per view pixel
+    oriented: bool = False  # the stack's layout (region) is known, so text is upright
+
+    def to_frame(self, c: tuple[float, float]) -> tuple[float, float]:
+        return self.offset[0] + c[0] * self.scale, self.offset[1] + c[1] * self.scale
+
+
+@dataclass(frozen=True)
+class _Pass:
+    identity: str | None
+    confidence: float
+    detail: str
+    seen: tuple[Seen, ...]
+    conflict: bool
 
 
 class PageReader:
@@ -55,108 +88,122 @@ class PageReader:
         self.engine = engine
         self.cfg = cfg or PageReaderConfig()
 
-    def read(
-        self,
-        image: np.ndarray,
-        candidates: Sequence[str],
-        region: tuple[float, float, float, float] | None = None,
-    ) -> Reading:
+    def read(self, image: np.ndarray, candidates: Sequence[str], region: Region | None = None) -> Reading:
         t0 = time.perf_counter()
         cands = {normalise(c): c for c in candidates}
         cands.pop("", None)
         if not cands:
             return unknown("no page-number candidates", elapsed_ms=_ms(t0))
-        view, offset, scale = _region(image, region)
-        reading = self._pass(view, cands, offset, scale)
-        if reading.identity is None and self.cfg.second_pass and not reading.seen_conflict:
-            enhanced, up = _enhance(view)
-            second = self._pass(enhanced, cands, offset, scale / up, max(enhanced.shape[:2]))
-            if second.identity is not None or second.seen_conflict:
-                reading = second
-        return Reading(reading.identity, reading.confidence, reading.detail, reading.seen, _ms(t0))
+        view = self._view(image, region)
+        result = self._pass(view, cands)
+        if result.identity is None and not result.conflict and self.cfg.second_pass:
+            second = self._pass(_enhance(view), cands)
+            if second.identity is not None or second.conflict:
+                result = second
+        return Reading(result.identity, result.confidence, result.detail, result.seen, _ms(t0))
+
+    def _view(self, image: np.ndarray, region: Region | None) -> _View:
+        if region is None:
+            return _View(image, (0.0, 0.0), 1.0)
+        h, w = image.shape[:2]
+        x0, y0, x1, y1 = region
+        xa, ya = int(x0 * w), int(y0 * h)
+        xb, yb = max(math.ceil(x1 * w), xa + 16), max(math.ceil(y1 * h), ya + 16)
+        crop = image[ya:yb, xa:xb]
+        up = min(2.5, self.cfg.region_side_px / max(crop.shape[:2]))
+        if up > 1.05:
+            crop = cv2.resize(crop, None, fx=up, fy=up, interpolation=cv2.INTER_CUBIC)
+        else:
+            up = 1.0
+        return _View(crop, (float(xa), float(ya)), 1.0 / up, oriented=True)
 
     # -- one pass over one view
-    def _pass(
-        self,
-        view: np.ndarray,
-        cands: dict[str, str],
-        offset: tuple[float, float],
-        scale: float,
-        det_side: int | None = None,
-    ) -> _PassResult:
-        boxes = self.engine.detect(view, det_side)
-        if not boxes:
-            return _PassResult(None, 0.0, "no text found", (), False)
+    def _pass(self, view: _View, cands: dict[str, str]) -> _Pass:
+        boxes = self.engine.detect(view.image, max(view.image.shape[:2]))
+        boxes = [b for b in boxes if b.height >= self.cfg.min_height_px]
         max_len = max(len(c) for c in cands)
-        short, lines = [], []
-        for b in boxes:
-            if b.height < self.cfg.min_height_px:
-                continue
-            (short if b.width <= b.height * (1.3 + 0.9 * max_len) else lines).append(b)
+        short = [b for b in boxes if b.width <= b.height * (1.3 + 0.9 * max_len)]
+        lines = [b for b in boxes if b.width > b.height * (1.3 + 0.9 * max_len)]
+        # lines much taller than the body's are a large glyph merged with the text beside it: not body text
+        line_h = float(np.median([b.height for b in lines])) if lines else 0.0
+        lines = [b for b in lines if b.height <= 1.6 * line_h]
+        # the detector overlooks large isolated glyphs (a bold page number beside small body text)
+        groups = glyph_groups(view.image, max(self.cfg.min_height_px, 1.4 * line_h))
+        neighbours = [*boxes, *(g for g, _ in groups)]
+        for g, n in groups:
+            if n <= max_len + 1 and not any(_overlap(g, b) > 0.3 for b in short):
+                short.append(g)
         if not short:
-            return _PassResult(None, 0.0, "no short text found", (), False)
-        body = _body_hull(lines)
-        crops = [OcrEngine.crop(view, b.quad, pad=0.15) for b in short]
+            return _Pass(None, 0.0, "no short text found", (), False)
+        body = _Body.of(lines)
+        crops = [OcrEngine.crop(view.image, b.quad, pad=0.15) for b in short]
         upright = self.engine.recognize(crops)
-        matched = [i for i, r in enumerate(upright) if normalise(r.text) in cands]
-        flips = self.engine.recognize([cv2.rotate(crops[i], cv2.ROTATE_180) for i in matched])
-        upside: list[Recognition | None] = [None] * len(crops)
-        for i, r in zip(matched, flips, strict=True):
-            upside[i] = r
+        # a registered region fixes the layout and so the orientation; a free reading must rule out 6/9 flips
+        matched = [i for i, r in enumerate(upright) if normalise(r.text) in cands] if not view.oriented else []
+        upside: dict[int, Recognition] = dict(
+            zip(
+                matched,
+                self.engine.recognize([cv2.rotate(crops[i], cv2.ROTATE_180) for i in matched]),
+                strict=True,
+            )
+        )
         alphabet = "".join(sorted(set("0123456789").union(*cands)))
         seen: list[Seen] = []
         hits: dict[str, float] = {}
         conflict = False
-        for b, rec, flip in zip(short, upright, upside, strict=True):
+        for i, (b, rec) in enumerate(zip(short, upright, strict=True)):
             text = normalise(rec.text)
-            where = _to_frame(b.centre, offset, scale)
             if not text or not all(ch in alphabet for ch in text):
                 continue
-            why = self._placement(b, short, lines, body)
+            where = view.to_frame(b.centre)
+            why = self._placement(b, neighbours, body)
             if text in cands:
                 conf = self._confidence(rec, text, alphabet, list(cands))
+                flip = upside.get(i)
                 flip_text = "" if flip is None else normalise(flip.text)
-                if flip is not None and flip_text in cands and flip_text != text and min(flip.char_probs) > 0.5:
-                    why = why or f"upside down it reads {flip_text!r}"
-                ok = not why and conf >= self.cfg.min_confidence
-                if not ok and not why:
+                if not why and flip is not None and flip_text in cands and flip_text != text:
+                    if min(flip.char_probs, default=0.0) > 0.5:
+                        why = f"upside down it reads {flip_text!r}"
+                if not why and conf < self.cfg.min_confidence:
                     why = f"confidence {conf:.3f} below {self.cfg.min_confidence}"
-                seen.append(Seen(cands[text], conf, where, ok, why))
-                if ok:
+                seen.append(Seen(cands[text], conf, where, not why, why))
+                if not why:
                     hits[cands[text]] = max(hits.get(cands[text], 0.0), conf)
-                elif not why.startswith("confidence") and conf >= self.cfg.min_confidence:
-                    pass  # a candidate string in the body text: ignored, as body numbers are
-            else:
+            elif text.isdigit():
                 sure = min(rec.char_probs, default=0.0)
                 # a confident number that is none of the expected ones, where a page number could be
-                is_conflict = not why and sure >= self.cfg.conflict_confidence and text.isdigit()
-                seen.append(Seen(text, sure, where, False, "not expected" if is_conflict else why or "unsure"))
+                is_conflict = not why and sure >= self.cfg.conflict_confidence
                 conflict = conflict or is_conflict
+                seen.append(
+                    Seen(text, sure, where, False, "not expected" if is_conflict else why or "unsure")
+                )
         if len(hits) > 1:
-            return _PassResult(None, 0.0, f"several expected identities visible: {sorted(hits)}", seen, True)
+            return _Pass(None, 0.0, f"several expected identities visible: {sorted(hits)}", tuple(seen), True)
         if hits and conflict:
-            return _PassResult(None, 0.0, "an unexpected number is visible beside the expected one", seen, True)
+            return _Pass(
+                None, 0.0, "an unexpected number is visible beside the expected one", tuple(seen), True
+            )
         if hits:
             ident, conf = next(iter(hits.items()))
-            return _PassResult(ident, conf, "page number read", seen, False)
+            return _Pass(ident, conf, "page number read", tuple(seen), False)
         if conflict:
-            return _PassResult(None, 0.0, "only unexpected numbers visible", seen, True)
-        return _PassResult(None, 0.0, "no expected page number read", seen, False)
+            return _Pass(None, 0.0, "only unexpected numbers visible", tuple(seen), True)
+        return _Pass(None, 0.0, "no expected page number read", tuple(seen), False)
 
-    def _placement(
-        self, box: TextBox, short: Sequence[TextBox], lines: Sequence[TextBox], body: np.ndarray | None
-    ) -> str:
-        """Why this box cannot be a page number ('' when it can): inside body text or with text beside it."""
-        c = box.centre
-        if body is not None and cv2.pointPolygonTest(body, c, True) > -0.25 * box.height:
-            return "inside the body text"
+    def _placement(self, box: TextBox, boxes: Sequence[TextBox], body: _Body | None) -> str:
+        """Why this box cannot be a page number ('' when it can): in or next to body text, or crowded."""
+        if body is not None and body.distance(box.centre) < self.cfg.body_clearance * body.spacing:
+            return "in the body text"
         gap = self.cfg.isolation * box.height
         mine = box.quad.reshape(-1, 1, 2)
-        for other in (*short, *lines):
-            if other is box:
+        for other in boxes:
+            # text of about its size right beside it: a word of a sentence or a cell of a table (a box that
+            # holds this one is the detector's or the grouping's view of the same text)
+            if other is box or not 0.6 * box.height <= other.height <= 1.6 * box.height:
                 continue
-            d = _poly_distance(mine, other.quad.reshape(-1, 1, 2))
-            if d < gap:
+            if _overlap(box, other) > 0.5:
+                continue
+            if _poly_distance(mine, other.quad.reshape(-1, 1, 2)) < gap:
                 return "text right beside it"
         return ""
 
@@ -164,11 +211,9 @@ class PageReader:
         """Posterior of ``text`` against its one-edit neighbours and the other candidates, within its span."""
         if min(rec.char_probs, default=0.0) < self.cfg.min_char_prob:
             return 0.0
-        probs = rec.probs
-        fold = self.engine.alphabet_matrix(alphabet)
-        red = np.clip(probs @ fold, 1e-12, 1.0)
-        span = _span(rec, red, len(alphabet) + 1)
-        logp = np.log(red[span[0] : span[1]])
+        red = np.clip(rec.probs @ self.engine.alphabet_matrix(alphabet), 1e-12, 1.0)
+        lo, hi = _span(rec, red, len(alphabet) + 1)
+        logp = np.log(red[lo:hi])
         index = {ch: i + 1 for i, ch in enumerate(alphabet)}
 
         def score(s: str) -> float:
@@ -176,17 +221,101 @@ class PageReader:
 
         mine = score(text)
         rivals = [score(s) for s in {*neighbours(text, alphabet), *(c for c in cands if c != text)}]
-        total = np.logaddexp.reduce(np.array([mine, *rivals]))
-        return float(math.exp(mine - total))
+        total = float(np.logaddexp.reduce(np.array([mine, *rivals])))
+        return math.exp(mine - total)
 
 
 @dataclass(frozen=True)
-class _PassResult:
-    identity: str | None
-    confidence: float
-    detail: str
-    seen: Sequence[Seen]
-    seen_conflict: bool
+class _Body:
+    """The body-text block: the convex hull of the long text lines and their line spacing (pixels)."""
+
+    hull: np.ndarray
+    spacing: float
+
+    @classmethod
+    def of(cls, lines: Sequence[TextBox]) -> _Body | None:
+        if not lines:
+            return None
+        heights = np.array([b.height for b in lines])
+        spacing = 2.0 * float(np.median(heights))
+        if len(lines) >= 2:
+            top = np.array([b.quad[1] - b.quad[0] for b in lines], dtype=np.float64)
+            ang = math.atan2(float(np.median(top[:, 1])), float(np.median(top[:, 0])))
+            normal = np.array([-math.sin(ang), math.cos(ang)])
+            offs = np.sort(np.array([float(np.dot(b.quad.mean(axis=0), normal)) for b in lines]))
+            gaps = np.diff(offs)
+            gaps = gaps[gaps > 0.6 * float(np.median(heights))]
+            if len(gaps):
+                spacing = float(np.median(gaps))
+        pts = np.concatenate([b.quad for b in lines]).astype(np.float32)
+        return cls(cv2.convexHull(pts), spacing)
+
+    def distance(self, p: tuple[float, float]) -> float:
+        """Distance from the block (0 or less inside it)."""
+        return -cv2.pointPolygonTest(self.hull, (float(p[0]), float(p[1])), True)
+
+
+def glyph_groups(image: np.ndarray, min_h: float) -> list[tuple[TextBox, int]]:
+    """Dark (or light) blobs of glyph size grouped into words, with their glyph counts: text the detector may
+    have missed."""
+    gray = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    h_img = gray.shape[0]
+    out: list[tuple[TextBox, int]] = []
+    block = int(max(15, 2 * round(min_h * 1.5) + 1))
+    for polarity in (cv2.THRESH_BINARY_INV, cv2.THRESH_BINARY):
+        bw = cv2.adaptiveThreshold(gray, 255, cv2.ADAPTIVE_THRESH_MEAN_C, polarity, block | 1, 12)
+        n, _, stats, _ = cv2.connectedComponentsWithStats(bw, connectivity=8)
+        comps = []
+        for i in range(1, n):
+            x, y, w, h, area = (int(v) for v in stats[i])
+            if (
+                not (min_h <= h <= 0.5 * h_img)
+                or not (0.12 <= w / h <= 1.4)
+                or not (0.12 <= area / (w * h) <= 0.9)
+            ):
+                continue
+            comps.append((x, y, w, h))
+        comps.sort()
+        used = [False] * len(comps)
+        for i, (x, y, w, h) in enumerate(comps):
+            if used[i]:
+                continue
+            group = [(x, y, w, h)]
+            used[i] = True
+            for j in range(i + 1, len(comps)):
+                if used[j]:
+                    continue
+                gx, gy, gw, gh = group[-1]
+                x2, y2, _, h2 = comps[j]
+                overlap = min(gy + gh, y2 + h2) - max(gy, y2)
+                if 0 <= x2 - (gx + gw) <= 0.6 * gh and overlap >= 0.6 * min(gh, h2) and 0.7 <= h2 / gh <= 1.4:
+                    group.append(comps[j])
+                    used[j] = True
+            x0 = min(g[0] for g in group)
+            y0 = min(g[1] for g in group)
+            x1 = max(g[0] + g[2] for g in group)
+            y1 = max(g[1] + g[3] for g in group)
+            pad = 0.25 * (y1 - y0)
+            q = np.array(
+                [[x0 - pad, y0 - pad], [x1 + pad, y0 - pad], [x1 + pad, y1 + pad], [x0 - pad, y1 + pad]],
+                np.float32,
+            )
+            q[:, 0] = np.clip(q[:, 0], 0, gray.shape[1] - 1)
+            q[:, 1] = np.clip(q[:, 1], 0, gray.shape[0] - 1)
+            out.append((TextBox(q), len(group)))
+    return out
+
+
+def _overlap(a: TextBox, b: TextBox) -> float:
+    """Intersection over the smaller box's area, of the two boxes' bounding rectangles."""
+    ax0, ay0 = a.quad.min(axis=0)
+    ax1, ay1 = a.quad.max(axis=0)
+    bx0, by0 = b.quad.min(axis=0)
+    bx1, by1 = b.quad.max(axis=0)
+    iw = max(0.0, float(min(ax1, bx1) - max(ax0, bx0)))
+    ih = max(0.0, float(min(ay1, by1) - max(ay0, by0)))
+    small = min(float((ax1 - ax0) * (ay1 - ay0)), float((bx1 - bx0) * (by1 - by0)))
+    return iw * ih / small if small > 0 else 0.0
 
 
 def _span(rec: Recognition, red: np.ndarray, other: int) -> tuple[int, int]:
@@ -201,14 +330,6 @@ def _span(rec: Recognition, red: np.ndarray, other: int) -> tuple[int, int]:
     return (before[-1] + 1) if before else 0, after[0] if after else red.shape[0]
 
 
-def _body_hull(lines: Sequence[TextBox]) -> np.ndarray | None:
-    """The convex hull of the long text lines (the body block); None with fewer than two lines."""
-    if len(lines) < 2:
-        return None
-    pts = np.concatenate([b.quad for b in lines]).astype(np.float32)
-    return cv2.convexHull(pts)
-
-
 def _poly_distance(a: np.ndarray, b: np.ndarray) -> float:
     """Smallest distance between two convex quadrilaterals (0 when they overlap)."""
     d = math.inf
@@ -219,31 +340,15 @@ def _poly_distance(a: np.ndarray, b: np.ndarray) -> float:
     return max(0.0, d)
 
 
-def _region(
-    image: np.ndarray, region: tuple[float, float, float, float] | None
-) -> tuple[np.ndarray, tuple[float, float], float]:
-    """The part of the frame to read, its offset in the frame, and frame pixels per view pixel."""
-    if region is None:
-        return image, (0.0, 0.0), 1.0
-    h, w = image.shape[:2]
-    x0, y0, x1, y1 = region
-    xa, ya, xb, yb = int(x0 * w), int(y0 * h), max(int(x1 * w), int(x0 * w) + 8), max(int(y1 * h), int(y0 * h) + 8)
-    return image[ya:yb, xa:xb], (float(xa), float(ya)), 1.0
-
-
-def _enhance(view: np.ndarray) -> tuple[np.ndarray, float]:
-    """Local contrast (CLAHE on lightness) and, for small views, 1.5x upscaling: a second chance."""
-    lab = cv2.cvtColor(view, cv2.COLOR_BGR2LAB)
+def _enhance(view: _View) -> _View:
+    """Local contrast (CLAHE on lightness) and, for small views, 1.5x enlargement: a second chance."""
+    lab = cv2.cvtColor(view.image, cv2.COLOR_BGR2LAB)
     lab[..., 0] = cv2.createCLAHE(clipLimit=2.5, tileGridSize=(8, 8)).apply(lab[..., 0])
     out = cv2.cvtColor(lab, cv2.COLOR_LAB2BGR)
-    up = 1.5 if max(view.shape[:2]) <= 480 else 1.0
-    if up != 1.0:
-        out = cv2.resize(out, None, fx=up, fy=up, interpolation=cv2.INTER_CUBIC)
-    return out, up
-
-
-def _to_frame(c: tuple[float, float], offset: tuple[float, float], scale: float) -> tuple[float, float]:
-    return offset[0] + c[0] * scale, offset[1] + c[1] * scale
+    if max(out.shape[:2]) <= 640:
+        out = cv2.resize(out, None, fx=1.5, fy=1.5, interpolation=cv2.INTER_CUBIC)
+        return _View(out, view.offset, view.scale / 1.5, view.oriented)
+    return _View(out, view.offset, view.scale, view.oriented)
 
 
 def _ms(t0: float) -> float:

@@ -29,7 +29,7 @@ class QrReader:
 
         self.cfg = cfg or QrReaderConfig()
         self._zx = zxingcpp
-        self._formats = zxingcpp.BarcodeFormat.QRCode | zxingcpp.BarcodeFormat.MicroQRCode
+        self._formats = (zxingcpp.BarcodeFormat.QRCode, zxingcpp.BarcodeFormat.MicroQRCode)
 
     def decode(self, image: np.ndarray) -> list[tuple[str, tuple[float, float]]]:
         """Every payload found, with its centre in frame pixels; tries harder views only when needed."""
@@ -44,7 +44,9 @@ class QrReader:
             c = quad.mean(axis=0)
             src = (c + (quad - c) * grow).astype(np.float32)
             m = cv2.getPerspectiveTransform(src, dst)
-            crop = cv2.warpPerspective(gray, m, (side, side), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+            crop = cv2.warpPerspective(
+                gray, m, (side, side), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE
+            )
             views = (
                 crop,
                 cv2.adaptiveThreshold(crop, 255, cv2.ADAPTIVE_THRESH_GAUSSIAN_C, cv2.THRESH_BINARY, 31, 3),
@@ -84,8 +86,10 @@ class QrReader:
         ms = (time.perf_counter() - t0) * 1000.0
         if not found:
             return unknown("no QR code decoded", elapsed_ms=ms)
-        seen = tuple(Seen(text, 1.0, where, text in expected, "" if text in expected else "not expected")
-                     for text, where in found)
+        seen = tuple(
+            Seen(text, 1.0, where, text in expected, "" if text in expected else "not expected")
+            for text, where in found
+        )
         hits = sorted({s.text for s in seen if s.accepted})
         others = sorted({s.text for s in seen if not s.accepted})
         if len(hits) > 1:
@@ -126,7 +130,7 @@ def code_quads(gray: np.ndarray, limit: int = 4) -> list[tuple[np.ndarray, float
         area = cv2.contourArea(cnt)
         if area < 300 or area > gray.size / 4:
             continue
-        (cx, cy), (w, h), _ = rect = cv2.minAreaRect(cnt)
+        _, (w, h), _ = rect = cv2.minAreaRect(cnt)
         if min(w, h) < 12 or max(w, h) / max(min(w, h), 1.0) > 3.5 or area / (w * h) < 0.5:
             continue
         scored.append((area, cnt, rect))

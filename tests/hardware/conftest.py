@@ -1,4 +1,4 @@
-"""Contract-suite fixtures: each test runs against every implementation in IMPLEMENTATIONS (sim so far)."""
+"""Contract-suite fixtures: each test runs against every implementation in IMPLEMENTATIONS."""
 
 from __future__ import annotations
 
@@ -9,10 +9,22 @@ import pytest
 
 from hardware.cell import Cell
 from hardware.factory import CellConfig, build_cell
+from hardware.fakes.realsense import sdk_missing
 from hardware.sim.world import SimConfig, SimWorld
 
-IMPLEMENTATIONS = ["sim"]
-"""Real drivers join this list (behind a marker) once they exist."""
+IMPLEMENTATIONS = ["sim", "fake"]
+"""sim: simulated devices; fake: the real drivers against protocol-level fakes of the same world."""
+
+SIM_PROPERTIES = {"test_oracle_beats_random", "test_render_is_fast"}
+"""Tests of the simulator itself (learnability, renderer speed): over the fakes they only run as slow."""
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    for item in items:
+        if "[fake" in item.nodeid and item.name.split("[")[0] in SIM_PROPERTIES:
+            item.add_marker(pytest.mark.slow)
+
 
 MakeCell = Callable[..., Cell]
 
@@ -21,6 +33,8 @@ MakeCell = Callable[..., Cell]
 def make_cell(request: pytest.FixtureRequest) -> Iterator[MakeCell]:
     """Factory of cells of one implementation; keyword arguments override SimConfig fields."""
     cells: list[Cell] = []
+    if request.param == "fake" and (missing := sdk_missing()) is not None:
+        pytest.skip(missing)  # the fake cell's camera is the RealSense SDK's software device
 
     def make(**sim: Any) -> Cell:
         cell = build_cell(CellConfig(kind=request.param, sim=SimConfig(**sim)), f"test-{len(cells)}")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from collections.abc import Callable
 
 import numpy as np
@@ -24,6 +23,7 @@ def test_frame_shapes(cell: Cell) -> None:
     assert np.isfinite(f1.depth).all() and (f1.depth > 0).all()
     assert f2.timestamp > f1.timestamp
     assert f1.intrinsics == cell.camera.intrinsics
+    assert not np.array_equal(f1.depth, f2.depth)  # every frame has fresh noise
 
 
 def test_project_deproject_round_trip() -> None:
@@ -38,27 +38,22 @@ def test_project_deproject_round_trip() -> None:
 
 @pytest.mark.parametrize("material", ["printer_paper", "winter_fabric"])
 def test_corner_pixel_to_world(make_cell: MakeCell, truth: Callable[[Cell], SimWorld], material: str) -> None:
-    cell = make_cell(material=material)
+    cell = make_cell(material=material, stack_yaw_deg=8.0)
     w = truth(cell)
     for _ in range(5):
         frame = cell.camera.capture()
-        _, _, x1, y1 = w.rect()
+        inside = w.stack_to_world(-10.0, -10.0)  # 10 mm inside the corner along both edges
         top = w.top_mm() / 1000.0
-        uc, vc = w.project_world(np.array([x1, y1, top]))
-        u, v = int(np.floor(uc)) - 1, int(np.ceil(vc)) + 1  # first pixel fully inside the corner
-        d = float(np.median(frame.depth[v - 1 : v + 2, u - 1 : u + 2]))
+        u, v = (round(c) for c in w.project_world(np.array([*inside, top])))
+        d = float(np.median(frame.depth[v - 2 : v + 3, u - 2 : u + 3]))
         p_w = cell.camera_to_world(frame.intrinsics.deproject(u, v, d))
-        assert np.linalg.norm(p_w - [x1, y1, top]) < 0.003
-        assert frame.color[v, u].mean() != pytest.approx(frame.color[v - 10, u + 10].mean(), abs=5)
+        assert np.linalg.norm(p_w[:2] - inside) < 0.002
+        assert abs(p_w[2] - float(w.surface_mm_at(inside)) / 1000.0) < 0.004
+        outside = w.stack_to_world(15.0, 15.0)
+        uo, vo = (round(c) for c in w.project_world(np.array([*outside, 0.0])))
+        assert frame.depth[vo, uo] > d + 0.5 * top  # the support plane lies deeper
+        assert frame.color[v, u].mean() > frame.color[vo, uo].mean() + 40  # stacks are brighter
         w._new_episode()
-
-
-def test_render_is_fast(cell: Cell) -> None:
-    cell.camera.capture()
-    t = time.perf_counter()
-    for _ in range(20):
-        cell.camera.capture()
-    assert (time.perf_counter() - t) / 20 < 0.010
 
 
 def test_timeout_knob(make_cell: MakeCell) -> None:

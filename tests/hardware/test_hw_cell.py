@@ -46,12 +46,13 @@ def test_safe_stop(cell: Cell, truth: Truth) -> None:
 
 
 def actor_trial(cell: Cell, w: SimWorld, action: Callable[[Pose], tuple[float, float, float]]) -> int | None:
-    """The sequence documented in hardware.cell, slip pixel taken 10 mm / 30 mm inside the seen corner."""
+    """The sequence documented in hardware.cell, the slip pixel 12 px inside the seen corner (as the actor)."""
     frame = cell.camera.capture()
-    _, _, x1, y1 = w.rect()
-    uc, vc = w.project_world(np.array([x1, y1, w.top_mm() / 1000]))
-    u, v = round(uc - 15), round(vc + 45)  # ~0.66 mm per pixel at 0.4 m
-    p_w = cell.camera_to_world(frame.intrinsics.deproject(u, v, float(frame.depth[v, u])))
+    corner = w.stack_to_world(0.0, 0.0)
+    uc, vc = w.project_world(np.array([*corner, w.top_mm() / 1000]))
+    u, v = int(np.floor(uc)) - 12, int(np.ceil(vc)) + 12  # ~8 mm inside along the diagonal at 0.4 m
+    d = float(np.median(frame.depth[v - 2 : v + 3, u - 2 : u + 3]))
+    p_w = cell.camera_to_world(frame.intrinsics.deproject(u, v, d))
     slip = cell.arm.move_to(Pose.at(p_w + np.array([0.0, 0.0, 0.003]), yaw_deg=0.0))
     cell.hand.inflate("index")
     ind, thu, ft = cell.tactile_index.read(), cell.tactile_thumb.read(), cell.ft.read()
@@ -88,9 +89,10 @@ def test_page_number_changes_after_a_turn(make_cell: MakeCell, truth: Truth) -> 
     cell = make_cell()
     w = truth(cell)
     before = cell.camera.capture().color
+    seq_before = w.scene()
     held = actor_trial(cell, w, w.oracle_action)
     after = cell.camera.capture().color
-    assert held == 1 and cell.scene().layer_index == 1
+    assert held == 1 and cell.scene().layer_index == 1 == seq_before.layer_index + 1
     assert not np.array_equal(before, after)
 
 

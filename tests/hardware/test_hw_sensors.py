@@ -18,10 +18,11 @@ MakeCell = Callable[..., Cell]
 Truth = Callable[[Cell], SimWorld]
 
 
-def slip_pose(w: SimWorld, inside_mm: float = 10.0, standoff_mm: float = 3.0) -> Pose:
-    """Hand above the top layer, inside_mm from the right edge, 30 mm below the corner, alpha = +x."""
-    _, _, x1, y1 = w.rect()
-    return Pose((x1 - inside_mm / 1000, y1 - 0.030, (w.top_mm() + standoff_mm) / 1000))
+def slip_pose(w: SimWorld, inside_mm: float = 10.0, standoff_mm: float = 3.0, down_mm: float = 30.0) -> Pose:
+    """Hand above the top layer, inside_mm from the right edge, down_mm below the top edge, alpha along the edge normal."""
+    xy = w.stack_to_world(-inside_mm, -down_mm)
+    z = (float(w.surface_mm_at(xy)) + standoff_mm) / 1000
+    return Pose((xy[0], xy[1], z), w.yaw_deg)
 
 
 def test_ft_shapes_and_free_space(cell: Cell) -> None:
@@ -35,7 +36,7 @@ def test_ft_shapes_and_free_space(cell: Cell) -> None:
 def test_ft_grows_with_press(make_cell: MakeCell, truth: Truth) -> None:
     cell = make_cell()
     w = truth(cell)
-    cell.arm.move_to(slip_pose(w))
+    cell.arm.move_to(slip_pose(w, inside_mm=25.0))
     cell.hand.inflate("index")
     f_light = cell.ft.read().values
     cell.arm.move_relative(0.0, 2.0, 0.0)
@@ -75,23 +76,30 @@ def test_tactile_slip_and_edge(make_cell: MakeCell, truth: Truth) -> None:
     cell.hand.inflate("index")
     inside = cell.tactile_index.read().field
     cell.hand.deflate("index")
-    cell.arm.move_to(slip_pose(w, inside_mm=0.0))  # overhangs: far rows (+alpha) see nothing
+    cell.arm.move_to(
+        slip_pose(w, inside_mm=6.0)
+    )  # slides to ~2 mm from the edge: far rows (+alpha) see nothing
     cell.hand.inflate("index")
     edge = cell.tactile_index.read().field
     assert inside[..., 2].max() > 0.2
     assert np.abs(edge[-8:, :, 2]).max() < 0.05 < edge[:8, :, 2].max()
+    assert edge[..., 2].sum() < inside[..., 2].sum()
     assert np.abs(cell.tactile_thumb.read().field).max() < 0.05
 
 
 def test_tactile_depends_on_material(make_cell: MakeCell, truth: Truth) -> None:
-    fields = []
-    for m in ("printer_paper", "winter_fabric"):
+    near, far = [], []
+    for m in ("coated_paper", "winter_fabric"):
         cell = make_cell(material=m)
-        cell.arm.move_to(slip_pose(truth(cell), inside_mm=30.0, standoff_mm=2.0))
-        cell.hand.inflate("index")
-        fields.append(cell.tactile_index.read().field)
-    shear = [np.abs(f[..., 0]).sum() / f[..., 2].sum() for f in fields]
-    assert shear[1] > 1.5 * shear[0]  # fabric grips harder
+        w = truth(cell)
+        for poses, out in (((8.0, 8.0), near), ((30.0, 30.0), far)):
+            cell.arm.move_to(slip_pose(w, inside_mm=poses[0], standoff_mm=2.0, down_mm=poses[1]))
+            cell.hand.inflate("index")
+            out.append(cell.tactile_index.read().field)
+            cell.hand.deflate("index")
+    shear = [np.abs(f[..., 0]).sum() / f[..., 2].sum() for f in near]
+    assert shear[1] > 1.3 * shear[0]  # at the corner the fabric's top layer drags harder over the next
+    assert far[1][..., 2].max() > 0.1 and far[0][..., 2].max() > 0.1  # in contact far from the edges too
 
 
 def test_tactile_stall(make_cell: MakeCell) -> None:

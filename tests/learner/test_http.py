@@ -100,7 +100,9 @@ def system(tmp_path_factory: pytest.TempPathFactory) -> Iterator[System]:
         heartbeat_s=0.2,
     )
     learner = Learner(lcfg, stop)
-    reward = RewardService(RewardConfig(zenoh=ZenohConfig(listen=[ep_r]), db_path=tmp / "reward.sqlite"), stop)
+    reward = RewardService(
+        RewardConfig(zenoh=ZenohConfig(listen=[ep_r]), db_path=tmp / "reward.sqlite"), stop
+    )
     actor = Actor(
         ActorConfig(
             cell_id="a",
@@ -167,7 +169,7 @@ def test_reads_status_cells_episodes_docs(system: System) -> None:
 
     st = system.status()
     lr = st["learner"]
-    assert lr["episodes_stored"] == system.stored("a") + system.stored("b") or lr["episodes_stored"] >= 6
+    assert lr["episodes_stored"] >= 6
     assert {"version", "updates", "buffer_size", "ingest_per_s", "paused"} <= set(lr)
     assert lr["ingest_per_s"] > 0 and lr["paused"] is False
     a = st["cells"]["a"]
@@ -175,10 +177,16 @@ def test_reads_status_cells_episodes_docs(system: System) -> None:
     assert a["last_heartbeat"] > time.time() - 5 and a["episodes"] >= 2
     assert a["policy_version"] is not None and a["success_rate"] is not None
     b = st["cells"]["b"]  # no heartbeat, only stored episodes
-    assert b["state"] == "unknown" and b["online"] is False and b["episodes"] == 4 and b["success_rate"] == 1.0
+    assert (
+        b["state"] == "unknown" and b["online"] is False and b["episodes"] == 4 and b["success_rate"] == 1.0
+    )
 
     one = system.http.get("/cells/a").json()
-    assert one["cell"] == "a" and one["recent_episodes"] and all(e["cell"] == "a" for e in one["recent_episodes"])
+    assert (
+        one["cell"] == "a"
+        and one["recent_episodes"]
+        and all(e["cell"] == "a" for e in one["recent_episodes"])
+    )
     r = system.http.get("/cells/zz")
     assert r.status_code == 404 and "no cell 'zz'" in r.json()["detail"]
     assert system.http.get("/cells/Bad!").status_code == 422
@@ -272,16 +280,24 @@ def test_label_changes_the_store_and_the_replay_buffer(system: System) -> None:
     pos = system.learner.positions[target]
     assert float(system.learner.sac.buffer.rewards[pos]) == 0.0
 
-    r = system.http.post(f"/episodes/{target}/label", json={"reward": 1.0, "note": "two pages"}, headers=auth())
+    r = system.http.post(
+        f"/episodes/{target}/label", json={"reward": 1.0, "note": "two pages"}, headers=auth()
+    )
     assert r.status_code == 200, r.text
     out = r.json()
     assert out["previous"] == 0.0 and out["reward"] == 1.0 and out["buffer"] == "updated"
     with sqlite3.connect(system.store_path) as db:
-        row = db.execute("SELECT reward, label_source FROM episodes WHERE episode_id = ?", (target,)).fetchone()
+        row = db.execute(
+            "SELECT reward, label_source FROM episodes WHERE episode_id = ?", (target,)
+        ).fetchone()
     assert row == (1.0, "human")
     assert float(system.learner.sac.buffer.rewards[pos]) == 1.0
     one = system.http.get(f"/episodes/{target}").json()
-    assert one["reward"] == 1.0 and one["labels"][0]["previous"] == 0.0 and one["labels"][0]["note"] == "two pages"
+    assert (
+        one["reward"] == 1.0
+        and one["labels"][0]["previous"] == 0.0
+        and one["labels"][0]["note"] == "two pages"
+    )
     human = system.http.get("/episodes", params={"label_source": "human"}).json()["episodes"]
     assert target in {e["episode_id"] for e in human}
 
@@ -318,20 +334,25 @@ def test_metrics_parse_and_count_episodes_per_cell(system: System) -> None:
     assert "ltdom_material_success_rate" in families and "ltdom_cell_heartbeat_age_seconds" in families
 
 
-def test_no_token_means_no_mutations_and_loopback_only(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_no_token_means_no_mutations_and_loopback_only(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.delenv("LTDOM_API_TOKEN", raising=False)
     open_cfg = LearnerConfig(data_dir=tmp_path, http_host="0.0.0.0")
     with pytest.raises(ConfigError, match="beyond loopback"):
         Learner(open_cfg)
-    check_exposure(LearnerConfig(data_dir=tmp_path, http_host="0.0.0.0", http_port=None), None)  # API off: fine
+    check_exposure(
+        LearnerConfig(data_dir=tmp_path, http_host="0.0.0.0", http_port=None), None
+    )  # API off: fine
     check_exposure(LearnerConfig(data_dir=tmp_path), None)  # loopback without a token: reads only
     monkeypatch.setenv("LTDOM_API_TOKEN", "from-env")
     cfg = LearnerConfig(data_dir=tmp_path, http_host="0.0.0.0", api_token="from-file")  # type: ignore[arg-type]
     assert resolve_token(cfg) == "from-env"
     check_exposure(cfg, resolve_token(cfg))
 
-    from learner.http import Api, build_app
     from fastapi.testclient import TestClient
+
+    from learner.http import Api, build_app
 
     learner = Learner(LearnerConfig(data_dir=tmp_path / "l2", http_port=None))
     with TestClient(build_app(Api(learner, None))) as client:

@@ -1,36 +1,63 @@
+"""DualSAC: replay positions and labels, the fused step against SB3's maths, checkpoints and SB3 zips."""
+
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
+import pytest
 import torch
+from stable_baselines3 import SAC
+from stable_baselines3.common.distributions import SquashedDiagGaussianDistribution
 
-from learner.trainer import DualSAC
+from learner.trainer import DualSAC, squashed_sample
 from shared.config import SACConfig
+from shared.messages import Observation
 from tests.conftest import make_episode
 
 
-def test_checkpoint_restores_policy_outputs_and_optimizer(tmp_path: Path) -> None:
-    cfg = SACConfig(learning_starts=4, batch_size=8)
-    sac = DualSAC(cfg)
-    for i in range(12):
+@pytest.fixture(autouse=True)
+def _one_torch_thread() -> Iterator[None]:
+    """One thread, as the services run: on a busy 2-core machine more threads only contend."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+CFG = SACConfig(learning_starts=4, batch_size=8, buffer_size=100)
+
+
+def filled(cfg: SACConfig = CFG, n: int = 12, variant: str = "ours") -> DualSAC:
+    sac = DualSAC(cfg, variant)
+    for i in range(n):
         sac.add(make_episode(seq=i, seed=i, reward=float(i % 2)), float(i % 2))
+    return sac
+
+
+def test_checkpoint_resumes_training_exactly(tmp_path: Path) -> None:
+    sac = filled()
     losses = sac.train(6)
-    assert {"inner/critic", "outer/actor"} <= set(losses)
+    assert set(losses) == {
+        f"{lp}/{k}" for lp in ("outer", "inner") for k in ("actor", "critic", "entropy_coef")
+    }
     assert sac.updates == 6
     probe = make_episode(seed=99).inner_obs
     before = sac.act("inner", probe)
     sac.save(tmp_path, {"param_version": 3})
-    loaded = DualSAC.load(cfg, tmp_path)
+    loaded = DualSAC.load(CFG, tmp_path)
     assert loaded is not None
     sac2, meta = loaded
-    assert meta["param_version"] == 3 and sac2.updates == 6
+    assert meta["param_version"] == 3 and meta["variant"] == "ours" and sac2.updates == 6
     np.testing.assert_allclose(sac2.act("inner", probe), before, rtol=0, atol=1e-6)
-    opt_a = sac.models["inner"].critic.optimizer.state_dict()["state"]
-    opt_b = sac2.models["inner"].critic.optimizer.state_dict()["state"]
-    assert opt_a.keys() == opt_b.keys() and len(opt_a) > 0
-    for k in opt_a:
-        assert torch.equal(opt_a[k]["exp_avg"], opt_b[k]["exp_avg"])
+    for i in range(12):  # the replay buffer is rebuilt from the store, in the same order
+        sac2.add(make_episode(seq=i, seed=i, reward=float(i % 2)), float(i % 2))
+    a, b = sac.train(3), sac2.train(3)
+    for k in a:
+        assert a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-6), k
+    np.testing.assert_allclose(sac2.act("outer", probe), sac.act("outer", probe), rtol=0, atol=1e-5)
 
 
 def test_no_training_before_learning_starts() -> None:
@@ -42,7 +69,7 @@ def test_no_training_before_learning_starts() -> None:
 
 
 def test_checkpoint_is_atomic_pointer(tmp_path: Path) -> None:
-    sac = DualSAC(SACConfig())
+    sac = DualSAC(CFG)
     first = sac.save(tmp_path, {})
     second = sac.save(tmp_path, {})
     assert (tmp_path / "latest").read_text() == second.name
@@ -50,3 +77,105 @@ def test_checkpoint_is_atomic_pointer(tmp_path: Path) -> None:
     assert not list(tmp_path.glob("*.tmp"))
     sac.save(tmp_path, {})
     assert len([p for p in tmp_path.glob("ckpt-*") if p.is_dir()]) == 2
+
+
+def test_checkpoint_of_another_variant_is_refused(tmp_path: Path) -> None:
+    DualSAC(CFG, "NT").save(tmp_path, {})
+    with pytest.raises(ValueError, match="holds policy variant 'NT' but 'ours' is configured"):
+        DualSAC.load(CFG, tmp_path, "ours")
+    loaded = DualSAC.load(CFG, tmp_path, "nt")
+    assert loaded is not None and loaded[0].variant.value == "NT"
+
+
+def test_positions_wrap_and_labels_rewrite_both_loops() -> None:
+    sac = DualSAC(CFG)
+    eps = [make_episode(seq=i, seed=i) for i in range(103)]
+    positions = [sac.add(ep, 0.0) for ep in eps]
+    assert positions[:3] == [0, 1, 2] and positions[100:] == [0, 1, 2] and sac.buffer_size == 100
+    sac.set_reward(1, 1.0, eps[101].episode_id)
+    assert float(sac.buffer.rewards[1]) == 1.0
+    with pytest.raises(KeyError):
+        sac.set_reward(1, 0.0, eps[1].episode_id)  # that slot was overwritten
+    with pytest.raises(IndexError):
+        sac.set_reward(100, 1.0)
+    with pytest.raises(ValueError):
+        sac.add(eps[0], float("nan"))
+
+
+def test_a_label_changes_what_the_critic_learns() -> None:
+    cfg = CFG.model_copy(update={"batch_size": 16, "learning_starts": 1})
+    ep = make_episode(seed=5)
+    sac = DualSAC(cfg)
+    pos = sac.add(ep, 0.0)
+    sac.set_reward(pos, 1.0, ep.episode_id)
+    sac.train(60)
+    critic = sac.policies["inner"].critic
+    obs = {k: torch.from_numpy(v)[None] for k, v in ep.inner_obs.as_dict().items()}
+    with torch.no_grad():
+        q = critic(obs, torch.from_numpy(ep.inner_raw)[None])[0]
+    assert float(q) > 0.7
+
+
+def test_squashed_log_prob_matches_sb3() -> None:
+    g = torch.Generator().manual_seed(0)
+    mean, log_std, eps = (torch.randn(7, 4, generator=g) for _ in range(3))
+    a, lp = squashed_sample(mean, log_std, eps)
+    dist = SquashedDiagGaussianDistribution(4).proba_distribution(mean, log_std)
+    want = dist.log_prob(a, gaussian_actions=mean + log_std.exp() * eps)
+    torch.testing.assert_close(lp, want, rtol=1e-5, atol=1e-5)
+
+
+def test_shared_encoder_gets_one_optimizer_step_per_update() -> None:
+    sac = filled()
+    enc = sac.actor_ext
+    before = [p.detach().clone() for p in enc.parameters()]
+    sac.train(4)
+    for p, b in zip(enc.parameters(), before, strict=True):
+        assert float(sac.actor_opt.state[p]["step"]) == 4.0
+        assert not torch.equal(p.detach(), b)
+    assert sac.policies["inner"].actor.features_extractor is enc
+    n_params = sum(len(g["params"]) for g in sac.actor_opt.param_groups)
+    assert n_params == len({id(p) for pol in sac.policies.values() for p in pol.actor.parameters()})
+
+
+def test_split_observations_train_the_inner_loop_on_its_own_sensors() -> None:
+    sac = DualSAC(CFG)
+    ep = make_episode(seed=1)
+    other = make_episode(seed=2).inner_obs
+    inner = Observation.from_dict({**other.as_dict(), "aux": ep.inner_obs.aux})
+    ep2 = dataclasses.replace(ep, inner_obs=inner)
+    pos = sac.add(ep2, 1.0)
+    assert bool(sac.buffer.split[pos])
+    idx = torch.tensor([pos])
+    outer = {k: v[idx] for k, v in sac.buffer.sensors.items()}
+    got = sac.buffer.inner_batch(idx, outer)
+    np.testing.assert_array_equal(got["vis"][0].numpy(), other.vis)
+    np.testing.assert_array_equal(outer["vis"][0].numpy(), ep.outer_obs.vis)
+    for i in range(5):
+        sac.add(make_episode(seq=i, seed=10 + i), 0.0)
+    assert sac.train(2)
+
+
+def test_sb3_zip_opens_with_sac_load_and_acts_like_the_learner(tmp_path: Path) -> None:
+    sac = filled()
+    sac.train(3)
+    paths = sac.export_sb3(tmp_path)
+    probe = make_episode(seed=7)
+    for loop, obs in (("outer", probe.outer_obs), ("inner", probe.inner_obs)):
+        model = SAC.load(paths[loop], device="cpu")
+        action, _ = model.predict(obs.as_dict(), deterministic=True)
+        np.testing.assert_allclose(np.asarray(action).reshape(-1), sac.act(loop, obs), rtol=0, atol=1e-5)
+        assert model.policy.critic_target.state_dict().keys() == model.policy.critic.state_dict().keys()
+
+
+@pytest.mark.parametrize("variant", ["SL", "PB", "NA"])
+def test_every_variant_trains_and_round_trips(variant: str, tmp_path: Path) -> None:
+    sac = filled(variant=variant)
+    losses = sac.train(2)
+    loops = ("inner",) if variant == "SL" else ("outer", "inner")
+    assert {k.split("/")[0] for k in losses} == set(loops)
+    sac.save(tmp_path, {})
+    loaded = DualSAC.load(CFG, tmp_path)
+    assert loaded is not None
+    probe = make_episode(seed=9).inner_obs
+    np.testing.assert_allclose(loaded[0].act("inner", probe), sac.act("inner", probe), atol=1e-6)

@@ -62,7 +62,7 @@ def test_defaults() -> None:
         64,
         0.99,
     )
-    assert sac.net_arch == [64, 64] and sac.learning_starts == 10
+    assert sac.net_arch == [64] and sac.learning_starts == 10
 
 
 def test_load_yaml(tmp_path: Path) -> None:

@@ -1,0 +1,182 @@
+# ltdom fleet: a Zenoh router, the learner (HTTP API on 127.0.0.1:8000), the reward service, two simulated
+# cells and a Rerun web viewer (127.0.0.1:9090). Every service joins the router in Zenoh client mode.
+#
+#   export LTDOM_API_TOKEN=$(python3 -c 'import secrets; print(secrets.token_urlsafe(24))')
+#   docker compose up --build
+#
+# Real hardware for cell a: docker compose -f docker-compose.yml -f docker-compose.hardware.yml up
+# See docs/operations.md. tests/ltdom/test_compose.py validates this file against the Compose specification
+# and runs every service's command and environment as local processes.
+name: ltdom
+
+x-ltdom: &ltdom
+  image: ltdom:latest
+  build:
+    context: .
+  restart: unless-stopped
+  init: true
+  stop_grace_period: 30s
+  environment: &ltdom-env
+    LTDOM_ZENOH_MODE: client
+    LTDOM_ZENOH_CONNECT: tcp/router:7447
+    LTDOM_LOG_LEVEL: INFO
+    OMP_NUM_THREADS: "1"
+  depends_on: &after-router
+    router:
+      condition: service_healthy
+
+services:
+  router:
+    image: eclipse/zenoh:1.10.2
+    restart: unless-stopped
+    command: ["--listen", "tcp/0.0.0.0:7447", "--rest-http-port", "8000", "--no-multicast-scouting"]
+    ports:
+      - "127.0.0.1:7447:7447"
+    healthcheck:
+      test: ["CMD", "wget", "-q", "-O", "/dev/null", "http://127.0.0.1:8000/@/*/router"]
+      interval: 5s
+      timeout: 3s
+      retries: 12
+      start_period: 5s
+    # For machines without the router image: the same router in Python (what tests/ltdom/test_compose.py runs).
+    x-ltdom-local-command: ["ltdom", "router", "--listen", "tcp/0.0.0.0:7447"]
+
+  learner:
+    <<: *ltdom
+    command: ["ltdom", "learner", "--config", "/etc/ltdom/learner.yaml"]
+    environment:
+      <<: *ltdom-env
+      LTDOM_API_TOKEN: ${LTDOM_API_TOKEN:?set LTDOM_API_TOKEN (the bearer token of the HTTP API)}
+    configs:
+      - source: learner
+        target: /etc/ltdom/learner.yaml
+    ports:
+      - "127.0.0.1:${LTDOM_HTTP_PORT:-8000}:8000"
+    volumes:
+      - learner-store:/data/learner
+      - checkpoints:/data/learner/checkpoints
+      - recordings:/recordings
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:8000/health', timeout=3)"]
+      interval: 5s
+      timeout: 5s
+      retries: 12
+      start_period: 30s
+
+  reward:
+    <<: *ltdom
+    command: ["ltdom", "reward", "--config", "/etc/ltdom/reward.yaml"]
+    configs:
+      - source: reward
+        target: /etc/ltdom/reward.yaml
+    volumes:
+      - reward-store:/data/reward
+    healthcheck:
+      test: ["CMD", "ltdom", "status", "--alive", "reward"]
+      interval: 10s
+      timeout: 8s
+      retries: 6
+      start_period: 20s
+
+  cell-a:
+    <<: *ltdom
+    command: ["ltdom", "actor", "--config", "/etc/ltdom/cell-a.yaml"]
+    configs:
+      - source: cell-a
+        target: /etc/ltdom/cell-a.yaml
+    volumes:
+      - cell-a-spool:/data/cells/a
+      - recordings:/recordings
+    depends_on:
+      <<: *after-router
+      learner:
+        condition: service_started
+      reward:
+        condition: service_started
+    healthcheck:
+      test: ["CMD", "ltdom", "status", "--alive", "a"]
+      interval: 10s
+      timeout: 8s
+      retries: 6
+      start_period: 30s
+
+  cell-b:
+    <<: *ltdom
+    command: ["ltdom", "actor", "--config", "/etc/ltdom/cell-b.yaml"]
+    configs:
+      - source: cell-b
+        target: /etc/ltdom/cell-b.yaml
+    volumes:
+      - cell-b-spool:/data/cells/b
+      - recordings:/recordings
+    depends_on:
+      <<: *after-router
+      learner:
+        condition: service_started
+      reward:
+        condition: service_started
+    healthcheck:
+      test: ["CMD", "ltdom", "status", "--alive", "b"]
+      interval: 10s
+      timeout: 8s
+      retries: 6
+      start_period: 30s
+
+  viewer:
+    image: ltdom:latest
+    restart: unless-stopped
+    init: true
+    # Rerun's web viewer (HTTP 9090) and its gRPC proxy (9876) that the services stream to; published on the
+    # host's loopback only. Open http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy
+    command: ["rerun", "--serve-web", "--bind", "0.0.0.0", "--port", "9876", "--web-viewer-port", "9090", "--hide-welcome-screen"]
+    ports:
+      - "127.0.0.1:9090:9090"
+      - "127.0.0.1:9876:9876"
+    healthcheck:
+      test: ["CMD", "python", "-c", "import urllib.request; urllib.request.urlopen('http://127.0.0.1:9090/', timeout=3)"]
+      interval: 5s
+      timeout: 5s
+      retries: 12
+      start_period: 5s
+
+configs:
+  learner:
+    content: |
+      data_dir: /data/learner
+      known_cells: [a, b]
+      http_host: 0.0.0.0
+      http_port: 8000
+      recording: /recordings/learner.rrd
+      recording_id: ltdom-compose
+      viewer_url: rerun+http://viewer:9876/proxy
+  reward:
+    content: |
+      db_path: /data/reward/registry.sqlite
+  cell-a:
+    content: |
+      cell_id: a
+      spool_path: /data/cells/a/spool.sqlite
+      seed: 1000
+      hardware:
+        sim: {seed: 1, material: printer_paper}
+      recording: /recordings/cell-a.rrd
+      recording_id: ltdom-compose
+      viewer_url: rerun+http://viewer:9876/proxy
+  cell-b:
+    content: |
+      cell_id: b
+      spool_path: /data/cells/b/spool.sqlite
+      seed: 1001
+      hardware:
+        sim: {seed: 2, material: printer_paper}
+      recording: /recordings/cell-b.rrd
+      recording_id: ltdom-compose
+      viewer_url: rerun+http://viewer:9876/proxy
+
+volumes:
+  learner-store:
+  checkpoints:
+  reward-store:
+  cell-a-spool:
+  cell-b-spool:
+  recordings:

@@ -1,0 +1,234 @@
+"""``ltdom eval`` (a trained checkpoint on the paper's scenarios in simulation) and the learning benchmarks.
+
+Heavy modules (torch, SB3, matplotlib, the sim) are imported inside the commands so ``ltdom --help`` is fast.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+
+err = Console(stderr=True)
+
+
+def _fail(msg: str) -> typer.Exit:
+    err.print(f"[red]error:[/red] {msg}")
+    return typer.Exit(2)
+
+
+def _load_policy(checkpoint: Path) -> tuple[Any, dict[str, Any]]:
+    """The checkpoint's actor networks, loaded the way a cell loads them (PolicyParams), in eval mode."""
+    from learner.trainer import DualSAC, resolve_checkpoint
+    from shared.config import SACConfig
+    from shared.messages import PolicyParams
+    from shared.policy import DualPolicy
+
+    d = resolve_checkpoint(checkpoint)
+    if d is None or not d.exists():
+        raise _fail(f"no checkpoint at {checkpoint} (expected a checkpoint directory or one with 'latest')")
+    meta = json.loads((d / "meta.json").read_text())
+    cfg = SACConfig.model_validate(meta["sac"]) if "sac" in meta else SACConfig()
+    try:
+        loaded = DualSAC.load(cfg, d)
+    except (ValueError, KeyError, RuntimeError) as exc:
+        raise _fail(f"cannot load checkpoint {d}: {exc}") from None
+    assert loaded is not None
+    sac, meta = loaded
+    policy = DualPolicy(cfg, seed=0, variant=sac.variant)
+    policy.load(
+        PolicyParams.build(
+            int(meta.get("param_version", 0)),
+            sac.actor_arrays(),
+            variant=sac.wire_variant,
+            updates=sac.updates,
+            created_at=0.0,
+        )
+    )
+    return policy, {**meta, "checkpoint": str(d), "variant": sac.variant.value}
+
+
+def _print_results(console: Console, title: str, results: dict[str, dict[str, Any]]) -> None:
+    from rich.table import Table
+
+    t = Table(title=title)
+    for col in ("scenario", "group", "success %", "95% CI", "0 layers %", "2+ layers %", "coarse %"):
+        t.add_column(col, justify="left" if col in ("scenario", "group") else "right")
+    for name, r in results.items():
+        lo, hi = r["wilson95"]
+        t.add_row(
+            name,
+            r["group"],
+            f"{r['success'] * 100:.1f}",
+            f"{lo * 100:.0f}-{hi * 100:.0f}",
+            f"{r['fail_zero_layers'] * 100:.1f}",
+            f"{r['fail_multi_layers'] * 100:.1f}",
+            f"{r['coarse_share'] * 100:.0f}",
+        )
+    console.print(t)
+
+
+def eval_command(
+    checkpoint: Annotated[Path, typer.Option(help="Checkpoint directory, or a directory holding 'latest'.")],
+    scenario: Annotated[
+        Path | None,
+        typer.Option(help="YAML scenario file (materials, stacks, scenarios); default: the paper's."),
+    ] = None,
+    trials: Annotated[int, typer.Option(min=1, help="Trials per scenario.")] = 200,
+    seed: Annotated[int, typer.Option(help="Seed of the evaluation cells.")] = 0,
+    out: Annotated[Path, typer.Option(help="Directory for eval.json, eval.md and the PNG plots.")] = Path(
+        "runs/eval"
+    ),
+    as_json: Annotated[
+        bool, typer.Option("--json", help="Print the results as JSON instead of a table.")
+    ] = False,
+) -> None:
+    """Success rate per scenario of a trained policy in simulation, with Wilson intervals and failure kinds."""
+    import torch
+
+    from ltdom.benchmarks.learning import (
+        default_scenarios,
+        evaluate,
+        load_scenarios,
+        plot_curves,
+        plot_heatmap,
+    )
+    from shared.config import ConfigError
+
+    torch.set_num_threads(1)
+    try:
+        scenarios = load_scenarios(scenario) if scenario is not None else default_scenarios()[0]
+    except ConfigError as exc:
+        raise _fail(str(exc)) from None
+    policy, meta = _load_policy(checkpoint)
+    variant = meta["variant"]
+    results = evaluate(policy, scenarios, trials, seed)
+    coarse: dict[str, list[float]] = {}
+    for r in results.values():
+        for m, share in r["coarse_share_by_material"].items():
+            coarse.setdefault(m, []).append(share)
+    doc = {
+        "checkpoint": meta["checkpoint"],
+        "variant": variant,
+        "updates": meta.get("updates"),
+        "episodes": meta.get("episodes"),
+        "trials_per_scenario": trials,
+        "seed": seed,
+        "scenarios": results,
+        "coarse_share_by_material": {m: sum(v) / len(v) for m, v in coarse.items()},
+    }
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "eval.json").write_text(json.dumps(doc, indent=1))
+    success = {variant: {k: r["success"] for k, r in results.items()}}
+    from ltdom.benchmarks.learning import table
+
+    (out / "eval.md").write_text(table(success) + "\n")
+    plots = [
+        str(plot_heatmap(success, out / "heatmap.png", f"success % in simulation, {trials} trials each"))
+    ]
+    if isinstance(meta.get("curve"), dict):
+        plots.append(
+            str(plot_curves({variant: meta["curve"]}, out / "training_curve.png", "training success"))
+        )
+    if as_json:
+        print(json.dumps(doc, indent=1))
+    else:
+        _print_results(Console(), f"{variant} ({meta['checkpoint']})", results)
+        err.print(f"wrote {out / 'eval.json'}, {out / 'eval.md'}, " + ", ".join(plots))
+
+
+def bench_learning(
+    variants: Annotated[str, typer.Option(help="Comma-separated variants: ours, SL, OV, NT, NF, NA, PB.")] = (
+        "ours,SL,OV,NT,NF,NA"
+    ),
+    episodes: Annotated[
+        int, typer.Option(min=1, help="Training episodes per run (both cells together).")
+    ] = 1700,
+    seeds: Annotated[int, typer.Option(min=1, help="Seeds per variant.")] = 3,
+    trials: Annotated[int, typer.Option(min=1, help="Evaluation trials per scenario.")] = 200,
+    at: Annotated[
+        int, typer.Option(help="Also evaluate after this many episodes (the at_600 figures).")
+    ] = 600,
+    scenario: Annotated[
+        Path | None, typer.Option(help="YAML scenario file; default: the paper's grid.")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result JSON when done.")] = False,
+    out: Annotated[Path | None, typer.Option(help="Write the JSON here (rewritten after every run).")] = None,
+    plots: Annotated[
+        Path | None, typer.Option(help="Write the heatmap and training-curve PNGs here.")
+    ] = None,
+    checkpoints: Annotated[
+        Path | None, typer.Option(help="Save each run's final checkpoint under here.")
+    ] = None,
+    resume: Annotated[
+        bool, typer.Option(help="Keep the runs already in --out and do only the missing ones.")
+    ] = False,
+    jobs: Annotated[int, typer.Option(min=1, help="Runs in parallel, one process (one torch thread) each.")] = 1,
+) -> None:
+    """Train each variant from scratch in simulation (two cells, one learner) and evaluate it."""
+    import torch
+
+    from ltdom.benchmarks.learning import BenchOptions, load_scenarios, plot_curves, plot_heatmap, run
+    from shared.config import ConfigError
+    from shared.networks import parse_variant
+
+    torch.set_num_threads(1)
+    try:
+        vs = [parse_variant(v) for v in variants.split(",") if v.strip()]
+        scns = load_scenarios(scenario) if scenario is not None else None
+    except (ValueError, ConfigError) as exc:
+        raise _fail(str(exc)) from None
+    opts = BenchOptions(
+        variants=vs,
+        episodes=episodes,
+        seeds=seeds,
+        trials=trials,
+        at=at,
+        scenarios=scns,
+        checkpoint_dir=checkpoints,
+    )
+    result = run(opts, out, log=lambda m: err.print(m), resume=resume)
+    if plots is not None:
+        n = result["seeds"]
+        plot_heatmap(
+            result["final"], plots / "heatmap_final.png", f"success % after {episodes} episodes ({n} seeds)"
+        )
+        if result["at_600"]:
+            plot_heatmap(
+                result["at_600"], plots / "heatmap_at.png", f"success % after {at} episodes ({n} seeds)"
+            )
+        plot_curves(result["curves"], plots / "training_curves.png", "training success, both cells")
+    if as_json:
+        print(json.dumps({k: v for k, v in result.items() if k != "runs"}, indent=1))
+    elif not sys.stdout.isatty() or out is None:
+        from ltdom.benchmarks.learning import table
+
+        print(table(result["final"]))
+
+
+def bench_learner(
+    as_json: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
+    out: Annotated[Path | None, typer.Option(help="Also write the JSON here.")] = None,
+    blocks: Annotated[int, typer.Option(min=1, help="Alternating timing blocks per side.")] = 5,
+    steps: Annotated[int, typer.Option(min=1, help="Updates per block.")] = 30,
+    threads: Annotated[int, typer.Option(min=1, help="torch threads for both sides.")] = 1,
+) -> None:
+    """Gradient updates per second of our learner next to plain stable-baselines3 SAC, same network and batch."""
+    from ltdom.benchmarks.learner_bench import run
+
+    result = run(blocks=blocks, steps=steps, threads=threads)
+    text = json.dumps(result, indent=2)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+    if as_json:
+        print(text)
+    else:
+        Console().print(
+            f"ours {result['ours_updates_per_s']:.1f} updates/s, plain SB3 {result['sb3_updates_per_s']:.1f} "
+            f"updates/s: {result['speedup']:.2f}x (single loop: {result['single_loop']['speedup']:.2f}x)"
+        )

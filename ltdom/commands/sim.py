@@ -1,0 +1,92 @@
+"""``ltdom sim``: measure the simulated cell against the paper, or watch it run trials."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+app = typer.Typer(no_args_is_help=True, help="The simulated cell: report its figures, run trials.")
+
+
+@app.command("report")
+def report(
+    as_json: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
+    out: Annotated[Path | None, typer.Option(help="Also write the JSON here.")] = Path(
+        "bench/sim_report.json"
+    ),
+    trials: Annotated[int, typer.Option(min=50, help="Trials per row of the success bands.")] = 2000,
+    quick: Annotated[bool, typer.Option(help="Smaller searches and collections (a smoke run).")] = False,
+) -> None:
+    """Random, best fixed and oracle success, Fig. 7A heatmap, depth noise, tilt, sensor informativeness."""
+    from rich.console import Console
+
+    from hardware.sim.report import sim_report
+
+    result = sim_report(trials, quick=quick)
+    text = json.dumps(result, indent=2)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text + "\n")
+    if as_json:
+        print(text)
+    else:
+        Console().print_json(text)
+
+
+@app.command("run")
+def run(
+    material: Annotated[str, typer.Option(help="Object in the cell (hardware.sim.stacks.STACKS).")] = "book",
+    episodes: Annotated[int, typer.Option(min=1, help="Trials to run.")] = 10,
+    policy: Annotated[str, typer.Option(help="random, oracle or fixed:<dx>,<dz>,<dtheta>.")] = "random",
+    tilt_deg: Annotated[float, typer.Option(min=0.0, max=60.0, help="Workspace tilt.")] = 0.0,
+    realtime: Annotated[
+        bool, typer.Option("--realtime", help="Pace trials like the paper's robot (~16 s).")
+    ] = False,
+    seed: Annotated[int, typer.Option(help="World seed.")] = 0,
+) -> None:
+    """Run trials through the cell's devices and print each outcome (what the reward service would read)."""
+    import numpy as np
+
+    from hardware.sim import trial as tr
+    from hardware.sim.world import SimConfig
+
+    try:
+        cfg = SimConfig(material=material, tilt_deg=tilt_deg, seed=seed, time_scale=1.0 if realtime else 0.0)
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc).splitlines()[-1]) from exc
+    rng = np.random.default_rng(seed)
+    if policy == "random":
+        act = tr.random_action(rng)
+    elif policy == "oracle":
+        act = tr.oracle_policy
+    elif policy.startswith("fixed:"):
+        try:
+            dx, dz, dt = (float(v) for v in policy[6:].split(","))
+        except ValueError as exc:
+            raise typer.BadParameter("fixed:<dx>,<dz>,<dtheta>, e.g. fixed:-7.5,-2,0") from exc
+        act = tr.fixed_action((dx, dz, dt))
+    else:
+        raise typer.BadParameter(f"unknown policy {policy!r}: random, oracle or fixed:<dx>,<dz>,<dtheta>")
+    ok = 0
+    with tr.SimTrialRunner(cfg) as r:
+        for i in range(episodes):
+            t0 = r.world.t
+            r.observe()  # the slip motion: touch and force are read, as the actor does
+            res = r.grasp(*act(r.world, r.cell.arm.pose()))
+            ok += res.layers == 1
+            print(
+                json.dumps(
+                    {
+                        "trial": i,
+                        "layer_index": res.layer_index,
+                        "layers": res.layers,
+                        "identity_before": res.identity_before,
+                        "identity_after": res.identity_after,
+                        "sim_s": round(r.world.t - t0, 1),
+                    }
+                )
+            )
+    print(json.dumps({"success_rate": ok / episodes, "episodes": episodes}))

@@ -1,0 +1,45 @@
+"""Slip network training: a tiny run writes resumable state and weights, and resumes where it stopped."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from actor.slip.network import load_weights
+from actor.slip.train import TrainConfig, TrainSet, loss_fn, train
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _cfg(out: Path, epochs: float) -> TrainConfig:
+    return TrainConfig(
+        images=6, synthetic_share=0.5, epochs=epochs, batch=2, crop=64, out=out, checkpoint_every=2, threads=1
+    )
+
+
+def test_tiny_training_run_resumes(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    first = train(_cfg(out, epochs=0.5))  # 2 * 6 / 2 = 6 steps per epoch -> 3 steps
+    assert first["steps"] == 3 and first["finished"]
+    assert (out / "state.pt").is_file() and (out / "dataset.npz").is_file()
+    _, meta = load_weights(out / "slipnet.safetensors")
+    assert meta["step"] == "3"
+    ts = TrainSet.load(out / "dataset.npz")
+    assert len(ts) == 6 and set(ts.kinds) <= {"book", "shirt", "pancake", "bag"}
+    second = train(_cfg(out, epochs=1.0))  # same run, longer: resumes at step 3, ends at 6
+    assert second["steps"] == 6
+    steps = [json.loads(line)["step"] for line in (out / "log.jsonl").read_text().splitlines()]
+    assert steps == [2, 3, 4, 6]
+
+
+def test_weighted_bce_prefers_the_target() -> None:
+    target = torch.zeros(1, 1, 4, 4)
+    target[0, 0, 1, 2] = 1.0
+    good = torch.full((1, 1, 4, 4), -5.0)
+    good[0, 0, 1, 2] = 5.0
+    bad = torch.full((1, 1, 4, 4), -5.0)
+    assert loss_fn(good, target, 40.0) < loss_fn(bad, target, 40.0)
+    assert np.isfinite(float(loss_fn(bad, target, 0.0)))

@@ -1,0 +1,140 @@
+"""Hand-eye calibration on synthetic ChArUco views rendered from known poses; written into a cell config."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import yaml
+from typer.testing import CliRunner
+
+from hardware.calibration import CharucoBoardConfig, calibrate_recording, make_board, solve_hand_eye
+from hardware.camera.base import Intrinsics
+from hardware.factory import CellConfig, real_hand_eye
+from hardware.geometry import invert, matrix_to_ur, rot_x, rot_y, rot_z, rotation_error_deg, transform
+from ltdom.cli import app
+from shared.config import load_config
+
+INTR = Intrinsics(600.0, 600.0, 320.0, 240.0, 640, 480)
+BOARD = CharucoBoardConfig()
+PX_PER_M = 10_000.0
+EXAMPLE = Path(__file__).resolve().parents[2] / "docs" / "cell.example.yaml"
+CAMERA_TO_FLANGE = transform(rot_z(92.0) @ rot_x(4.0), [0.035, -0.06, 0.04])
+"""The truth the calibration must recover: camera 4 cm behind, 6 cm beside the flange, turned 92 deg."""
+
+
+def render(board_img: np.ndarray, board_in_cam: np.ndarray) -> np.ndarray:
+    """The board as the camera sees it: a plane homography of the printed image (1 px = 0.1 mm), rendered
+    at 4x and area-averaged down so that corners are anti-aliased like a real lens would image them."""
+    ss = 4
+    k = np.array(
+        [
+            [INTR.fx * ss, 0, (INTR.cx + 0.5) * ss - 0.5],
+            [0, INTR.fy * ss, (INTR.cy + 0.5) * ss - 0.5],
+            [0, 0, 1.0],
+        ]
+    )
+    to_board = np.array(
+        [[1 / PX_PER_M, 0, 0.5 / PX_PER_M], [0, 1 / PX_PER_M, 0.5 / PX_PER_M], [0, 0, 1.0]]
+    )  # pixel centres
+    h = k @ np.column_stack([board_in_cam[:3, 0], board_in_cam[:3, 1], board_in_cam[:3, 3]]) @ to_board
+    big = cv2.warpPerspective(
+        board_img, h, (INTR.width * ss, INTR.height * ss), flags=cv2.INTER_LINEAR, borderValue=90
+    )
+    img = cv2.resize(big, (INTR.width, INTR.height), interpolation=cv2.INTER_AREA)
+    return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR)
+
+
+def make_recording(directory: Path, views: int = 10, seed: int = 0) -> None:
+    rng = np.random.default_rng(seed)
+    size = (
+        int(BOARD.squares_x * BOARD.square_m * PX_PER_M),
+        int(BOARD.squares_y * BOARD.square_m * PX_PER_M),
+    )
+    board_img = make_board(BOARD).generateImage(size)
+    board_in_base = transform(rot_z(20.0), [0.1, -0.5, 0.0])
+    centre = np.array([BOARD.squares_x * BOARD.square_m / 2, BOARD.squares_y * BOARD.square_m / 2, 0.0])
+    rows = []
+    for n in range(views):
+        r = rot_x(rng.uniform(-20, 20)) @ rot_y(rng.uniform(-20, 20)) @ rot_z(rng.uniform(-30, 30))
+        t = (
+            np.array([rng.uniform(-0.03, 0.03), rng.uniform(-0.02, 0.02), rng.uniform(0.33, 0.42)])
+            - r @ centre
+        )
+        board_in_cam = transform(r, t)
+        flange = board_in_base @ invert(board_in_cam) @ invert(CAMERA_TO_FLANGE)
+        name = f"sample_{n:03d}.png"
+        cv2.imwrite(str(directory / name), render(board_img, board_in_cam))
+        rows.append({"flange_pose": matrix_to_ur(flange), "image": name})
+    rows.append({"flange_pose": [0.0] * 6, "image": "blank.png"})  # a view without the board is skipped
+    cv2.imwrite(str(directory / "blank.png"), np.full((480, 640, 3), 90, np.uint8))
+    doc = {
+        "intrinsics": {
+            "fx": INTR.fx,
+            "fy": INTR.fy,
+            "cx": INTR.cx,
+            "cy": INTR.cy,
+            "width": 640,
+            "height": 480,
+        },
+        "board": BOARD.model_dump(),
+        "samples": rows,
+    }
+    (directory / "samples.yaml").write_text(yaml.safe_dump(doc))
+
+
+def test_recovers_camera_to_flange(tmp_path: Path) -> None:
+    make_recording(tmp_path)
+    cal, notes = calibrate_recording(tmp_path)
+    x = cal.matrix()
+    err_mm = float(np.linalg.norm(x[:3, 3] - CAMERA_TO_FLANGE[:3, 3])) * 1000
+    err_deg = rotation_error_deg(x, CAMERA_TO_FLANGE)
+    print(
+        f"hand-eye error {err_mm:.3f} mm, {err_deg:.4f} deg; residual {cal.residual_mm:.3f} mm, {cal.residual_deg:.4f} deg"
+    )
+    assert err_mm < 1.0 and err_deg < 0.2
+    assert cal.samples == 10 and cal.residual_mm < 1.0 and cal.residual_deg < 0.2
+    assert any("board not found" in n for n in notes)
+
+
+def test_inconsistent_poses_show_in_the_residual(tmp_path: Path) -> None:
+    make_recording(tmp_path, views=8, seed=1)
+    good = calibrate_recording(tmp_path)[0]
+    doc = yaml.safe_load((tmp_path / "samples.yaml").read_text())
+    doc["samples"][3]["flange_pose"][0] += 0.01  # one flange pose recorded 1 cm off
+    (tmp_path / "samples.yaml").write_text(yaml.safe_dump(doc))
+    bad = calibrate_recording(tmp_path)[0]
+    assert bad.residual_mm > 3 * max(good.residual_mm, 0.3)
+
+
+def test_too_few_views_is_an_error() -> None:
+    with pytest.raises(Exception, match="at least 3"):
+        solve_hand_eye([np.eye(4)] * 2, [np.eye(4)] * 2)
+
+
+def test_cli_writes_the_calibration_into_the_cell_config(tmp_path: Path) -> None:
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    make_recording(rec, views=6, seed=2)
+    cfg_path = tmp_path / "cell.yaml"
+    shutil.copy(EXAMPLE, cfg_path)
+    result = CliRunner().invoke(
+        app, ["calibrate", "hand-eye", "--config", str(cfg_path), "--recording", str(rec)]
+    )
+    assert result.exit_code == 0, result.output
+    assert "residual" in result.output and "wrote calibration" in result.output
+    cfg = load_config(CellConfig, cfg_path)
+    assert cfg.calibration is not None and cfg.calibration.samples == 6 and cfg.calibration.date
+    assert np.allclose(cfg.calibration.matrix(), CAMERA_TO_FLANGE, atol=2e-3)
+    # a config with a calibration and no hand_eye derives camera -> world at home from it
+    data = yaml.safe_load(cfg_path.read_text())
+    del data["hand_eye"]
+    he = real_hand_eye(CellConfig.model_validate(data))
+    assert he.shape == (4, 4) and np.allclose(he[:3, :3] @ he[:3, :3].T, np.eye(3), atol=1e-6)
+    bad = CliRunner().invoke(
+        app, ["calibrate", "hand-eye", "--config", str(cfg_path), "--recording", str(tmp_path / "none")]
+    )
+    assert bad.exit_code == 1 and "cannot read" in bad.output

@@ -1,0 +1,100 @@
+"""RealSense driver on SDK frames: a .bag recorded with the software device and played back, and live
+software-device frames; alignment, intrinsics, depth scale and timeouts."""
+
+from __future__ import annotations
+
+import itertools
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hardware.camera.base import Intrinsics, RealSenseConfig
+from hardware.errors import HardwareError, SensorTimeout
+
+try:
+    import pyrealsense2  # noqa: F401
+except ImportError as exc:  # the wheel needs libusb-1.0 (apt-get install libusb-1.0-0)
+    pytest.skip(f"pyrealsense2 unavailable: {exc}", allow_module_level=True)
+
+from hardware.camera.realsense import RealSenseCamera, align_depth_to_color
+from hardware.fakes.realsense import SoftwareStream, record_bag
+
+INTR = Intrinsics(600.0, 601.0, 319.5, 241.0, 640, 480)
+
+
+def scene(i: int) -> tuple[np.ndarray, np.ndarray]:
+    """A tilted plane whose depth and colour change per frame."""
+    v, u = np.mgrid[0:480, 0:640]
+    depth = (0.40 + 0.0002 * (u - 320) + 0.001 * i).astype(np.float32)
+    color = np.stack([(u + 7 * i) % 256, (v + 3 * i) % 256, np.full_like(u, 40 * i % 256)], axis=-1).astype(
+        np.uint8
+    )
+    return color, depth
+
+
+def test_recording_plays_back_through_the_driver(tmp_path: Path) -> None:
+    frames = [scene(i) for i in range(5)]
+    bag = record_bag(tmp_path / "cell.bag", INTR, frames, depth_scale=0.00025)
+    cam = RealSenseCamera(RealSenseConfig(playback=bag, warmup_frames=0, timeout_s=0.5))
+    try:
+        assert cam.intrinsics == INTR  # read from the recording's stream profile, not from config
+        assert cam.depth_scale == pytest.approx(0.00025)  # read from the recorded depth sensor
+        got = []
+        with pytest.raises(SensorTimeout):
+            while True:
+                got.append(cam.capture())
+        assert len(got) == 4  # frame 0 was read at start-up for the intrinsics
+        for k, f in enumerate(got, start=1):
+            color, depth = frames[k]
+            assert f.color.dtype == np.uint8 and f.depth.dtype == np.float32
+            assert np.array_equal(f.color, color)
+            assert np.abs(f.depth - depth).max() <= 0.000125 + 1e-6  # half a depth unit
+            assert f.intrinsics == INTR
+        assert all(b.timestamp > a.timestamp for a, b in itertools.pairwise(got))
+    finally:
+        cam.close()
+
+
+def test_missing_recording_is_a_clear_error(tmp_path: Path) -> None:
+    with pytest.raises(HardwareError, match="not found"):
+        RealSenseCamera(RealSenseConfig(playback=tmp_path / "nope.bag", warmup_frames=0))
+
+
+def test_live_software_frames_and_timeouts() -> None:
+    state = {"i": 0}
+
+    def render() -> tuple[np.ndarray, np.ndarray]:
+        state["i"] += 1
+        return scene(state["i"])
+
+    stream = SoftwareStream(INTR, render)
+    cam = RealSenseCamera(RealSenseConfig(warmup_frames=2, timeout_s=0.3), stream=stream)
+    try:
+        f = cam.capture()
+        color, depth = scene(state["i"])
+        assert np.array_equal(f.color, color)  # the newest frame, never an older queued one
+        assert np.abs(f.depth - depth).max() <= 0.000126
+        stream.broken = True
+        with pytest.raises(SensorTimeout, match=r"no frame within 0\.3 s"):
+            cam.capture()
+    finally:
+        cam.close()
+
+
+def test_alignment_when_the_depth_camera_sits_elsewhere() -> None:
+    d_intr = Intrinsics(300.0, 300.0, 160.0, 120.0, 320, 240)
+    c_intr = Intrinsics(600.0, 600.0, 320.0, 240.0, 640, 480)
+    scale = 0.00025
+    z = 0.5
+    depth = np.full((240, 320), round(z / scale), dtype=np.uint16)
+    t = np.array([0.01, 0.0, 0.0])  # colour camera 1 cm to the side
+    out = align_depth_to_color(depth, d_intr, c_intr, np.eye(3), t, scale)
+    assert out.shape == (480, 640)
+    # a flat wall at 0.5 m stays at 0.5 m; it shifts by fx * t / z = 12 px in the colour image
+    valid = out > 0
+    assert np.allclose(out[valid] * scale, z, atol=scale)
+    cols = np.nonzero(valid.any(axis=0))[0]
+    assert cols.min() == pytest.approx(12, abs=2)
+    same = align_depth_to_color(depth, d_intr, d_intr, np.eye(3), np.zeros(3), scale)
+    assert same is depth

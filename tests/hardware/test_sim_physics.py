@@ -1,0 +1,85 @@
+"""Surrogate physics: soft-hand compliance (Fig. 7B/7C), fabric compression, what touch and force reveal."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hardware.arm.base import Pose
+from hardware.sim import physics as ph
+from hardware.sim import report as rep
+from hardware.sim import trial as tr
+from hardware.sim.world import SimConfig, SimWorld
+
+
+def test_soft_finger_keeps_force_in_a_band() -> None:
+    pen = np.linspace(2.0, 8.0, 25)  # 6 mm of vertical uncertainty
+    soft, _ = ph.contact_force(pen, 0.005)
+    assert soft.max() - soft.min() < 1.5 and soft.max() < ph.FINGER_FORCE_SAT_N + 0.01
+    assert np.all(np.diff(soft) > 0)  # still monotone: force tells contact depth
+    past, _ = ph.contact_force(np.array([ph.REACH_MM + ph.KNUCKLE_MM + 1.0]), 0.005)
+    assert past[0] > 10.0  # the rigid base: what a rigid gripper feels at once
+    soft_stack, _ = ph.contact_force(pen, 1.5)
+    assert np.all(soft_stack < soft)  # a compliant stack takes part of the press
+
+
+def test_compliance_figures() -> None:
+    paper, fabric = rep.compliance("book", states=8), rep.compliance("winter_fabric", states=8)
+    for c in (paper, fabric):
+        assert c["allowable_offset_mm"] >= 1.5
+        lo, hi = c["force_range_n"]
+        assert hi - lo < 2.0 and c["rigid_force_range_n"] > 10 * (hi - lo)
+    assert (
+        fabric["allowable_offset_mm"] > paper["allowable_offset_mm"]
+    )  # incompressible paper is the hard case
+
+
+def test_fabric_compresses_with_repeated_grasping() -> None:
+    with tr.SimTrialRunner(SimConfig(material="winter_fabric", seed=1, wear=0.0)) as r:
+        w = r.world
+        h0, pre0 = w.top_mm() - w.fluff_mm, w.pre_measured_mm()
+        for _ in range(15):
+            r.run_blind(tr.fixed_action((-7.5, 3.0, 0.0)))  # presses hard, rarely succeeds at first
+        w.layer_index = 0
+        w._recompute_heights()
+        assert w.pre_measured_mm() == pre0
+        assert float(w._heights_mm[0]) < h0 - 0.1  # the surface sank below the pre-measured height
+    with tr.SimTrialRunner(SimConfig(material="book", seed=1, wear=0.0)) as r:
+        h0 = float(r.world._heights_mm[0])
+        for _ in range(15):
+            r.run_blind(tr.fixed_action((-7.5, 3.0, 0.0)))
+        assert float(r.world._heights_mm[0]) > h0 - 0.05  # paper barely compresses
+
+
+def _slip_force(w: SimWorld, r: tr.SimTrialRunner) -> float:
+    xy = w.stack_to_world(-20.0, -20.0)
+    z = (float(w.surface_mm_at(xy)) + 3.0) / 1000.0
+    r.cell.arm.move_to(Pose((xy[0], xy[1], z), w.yaw_deg))
+    r.cell.hand.inflate("index")
+    f = float(np.mean([r.cell.ft.read().values[2] for _ in range(5)]))
+    r.cell.hand.deflate("index")
+    return f
+
+
+def test_layers_under_the_hand_show_in_force() -> None:
+    with tr.SimTrialRunner(SimConfig(material="winter_fabric", seed=2)) as r:
+        w = r.world
+        full = _slip_force(w, r)
+        w.layer_index = w.n_layers - 3
+        w._recompute_heights()
+        few = _slip_force(w, r)
+    assert few > full + 0.2  # fewer compliant layers below: the same approach meets a stiffer stack
+
+
+def test_touch_shows_texture_and_tilt_shows_in_torque() -> None:
+    fields = {}
+    for m in ("coated_paper", "winter_fabric"):
+        with tr.SimTrialRunner(SimConfig(material=m, seed=3)) as r:
+            obs, _, _ = r.observe()
+            fields[m] = obs["ind"]
+    beta = {m: float(np.abs(f[1]).sum() / max(f[2].sum(), 1e-6)) for m, f in fields.items()}
+    assert beta["winter_fabric"] > 2.2 * beta["coated_paper"]  # the weave pulls sideways
+    torques = []
+    for tilt in (0.0, 60.0):
+        with tr.SimTrialRunner(SimConfig(material="book", seed=3, tilt_deg=tilt)) as r:
+            torques.append(r.observe()[0]["pro"][3:5])
+    assert abs(torques[1][0] - torques[0][0]) > 0.002  # m_alpha carries the tilt

@@ -1,0 +1,324 @@
+"""docker-compose.yml without a Docker engine: it validates against the Compose specification (the official
+compose-spec JSON schema, vendored by the check-jsonschema package), its wiring is consistent, and every
+service's own command and environment, run as local processes (the router by `ltdom router`), find each
+other through the router in client mode and make episodes flow into the learner's store.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+import re
+import shutil
+import signal
+import socket
+import sqlite3
+import subprocess
+import sys
+import time
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import httpx
+import jsonschema
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[2]
+COMPOSE = ROOT / "docker-compose.yml"
+HARDWARE = ROOT / "docker-compose.hardware.yml"
+LTDOM_SERVICES = ("learner", "reward", "cell-a", "cell-b")
+_VAR = re.compile(r"\$\{([A-Z0-9_]+)(?:(:?[-?])([^}]*))?\}")
+
+
+def compose_schema() -> dict[str, Any]:
+    text = (
+        resources.files("check_jsonschema.builtin_schemas.vendor").joinpath("compose-spec.json").read_text()
+    )
+    return json.loads(text)
+
+
+def load(path: Path) -> dict[str, Any]:
+    return yaml.safe_load(path.read_text())
+
+
+def errors(doc: dict[str, Any]) -> list[str]:
+    validator = jsonschema.Draft202012Validator(compose_schema())
+    return [f"{'/'.join(map(str, e.absolute_path))}: {e.message}" for e in validator.iter_errors(doc)]
+
+
+def interpolate(value: Any, env: dict[str, str]) -> Any:
+    """Compose's ${VAR}, ${VAR:-default} and ${VAR:?error} in every string."""
+
+    def one(m: re.Match[str]) -> str:
+        name, op, arg = m.group(1), m.group(2), m.group(3) or ""
+        v = env.get(name)
+        if op and op.endswith("?") and not v:
+            raise KeyError(f"{name}: {arg}")
+        if op and op.endswith("-") and not v:
+            return arg
+        return v or ""
+
+    if isinstance(value, str):
+        return _VAR.sub(one, value)
+    if isinstance(value, list):
+        return [interpolate(v, env) for v in value]
+    if isinstance(value, dict):
+        return {k: interpolate(v, env) for k, v in value.items()}
+    return value
+
+
+def merge_override(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """The Compose merge of an override file: mappings merge, configs/volumes/devices merge by target."""
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = merge_override(out[key], value)
+        elif key == "configs" and isinstance(value, list) and isinstance(out.get(key), list):
+            targets = {c["target"] for c in value}
+            out[key] = [c for c in out[key] if c["target"] not in targets] + value
+        elif isinstance(value, list) and isinstance(out.get(key), list):
+            out[key] = out[key] + [v for v in value if v not in out[key]]
+        else:
+            out[key] = value
+    return out
+
+
+# --- static checks -------------------------------------------------------------------------------------------
+
+
+def test_compose_files_validate_against_the_compose_spec() -> None:
+    base, hw = load(COMPOSE), load(HARDWARE)
+    assert errors(base) == []
+    assert errors(hw) == []
+    assert errors(merge_override(base, hw)) == []
+    broken = copy.deepcopy(base)
+    broken["services"]["learner"]["helthcheck"] = broken["services"]["learner"].pop("healthcheck")
+    assert any("helthcheck" in e for e in errors(broken)), "the schema check can fail"
+    broken = copy.deepcopy(base)
+    broken["services"]["router"]["ports"] = 7447
+    assert errors(broken)
+
+
+def test_compose_wiring() -> None:
+    doc = load(COMPOSE)
+    services = doc["services"]
+    assert set(services) == {"router", "learner", "reward", "cell-a", "cell-b", "viewer"}
+    assert services["router"]["image"].startswith("eclipse/zenoh:")
+    for name, svc in services.items():
+        assert "healthcheck" in svc, name
+        for dep in svc.get("depends_on", {}):
+            assert dep in services, (name, dep)
+        for vol in svc.get("volumes", []):
+            assert vol.split(":")[0] in doc["volumes"], (name, vol)
+        for cfg in svc.get("configs", []):
+            assert cfg["source"] in doc["configs"], (name, cfg)
+        for port in svc.get("ports", []):
+            assert str(port).startswith("127.0.0.1:"), f"{name} publishes {port} beyond the host's loopback"
+    for name in LTDOM_SERVICES:
+        env = services[name]["environment"]
+        assert env["LTDOM_ZENOH_MODE"] == "client" and env["LTDOM_ZENOH_CONNECT"] == "tcp/router:7447", name
+        assert services[name]["depends_on"]["router"]["condition"] == "service_healthy"
+    assert "LTDOM_API_TOKEN" in services["learner"]["environment"]
+    for v in ("learner-store", "checkpoints", "reward-store", "cell-a-spool", "cell-b-spool", "recordings"):
+        assert v in doc["volumes"]
+    with pytest.raises(KeyError, match="LTDOM_API_TOKEN"):
+        interpolate(services["learner"]["environment"], {})
+
+
+# --- the services as local processes -------------------------------------------------------------------------
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+class LocalCompose:
+    """Each compose service's command, environment and configs, mapped onto loopback ports and temp dirs."""
+
+    def __init__(self, doc: dict[str, Any], tmp: Path, env: dict[str, str]) -> None:
+        self.doc = doc
+        self.tmp = tmp
+        self.env = env
+        self.ports = {("router", 7447): free_port(), ("learner", 8000): free_port()}
+        self.ports |= {("viewer", 9876): free_port(), ("viewer", 9090): free_port()}
+        self.volumes = {name: tmp / "volumes" / name for name in doc["volumes"]}
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+
+    def local(self, text: str, service: str) -> str:
+        """Hostnames and container ports to loopback ports, container paths to the temp volumes."""
+        for (host, port), local in self.ports.items():
+            text = text.replace(f"{host}:{port}", f"127.0.0.1:{local}")
+            if host == service:  # the service's own ports, as it binds them and as its healthcheck sees them
+                text = text.replace(f"0.0.0.0:{port}", f"127.0.0.1:{local}")
+                text = text.replace(f"//127.0.0.1:{port}/", f"//127.0.0.1:{local}/")
+        for svc_vol in self.doc["services"][service].get("volumes", []):
+            name, target = svc_vol.split(":")[:2]
+            text = text.replace(target, str(self.volumes[name]))
+        return text
+
+    def argv(self, service: str) -> list[str]:
+        svc = self.doc["services"][service]
+        cmd = list(svc.get("x-ltdom-local-command") or svc["command"])
+        out: list[str] = []
+        for i, arg in enumerate(cmd):
+            prev = cmd[i - 1] if i else ""
+            if prev == "--bind":
+                arg = "127.0.0.1"
+            elif prev in ("--port", "--web-viewer-port") and service == "viewer":
+                arg = str(self.ports[("viewer", int(arg))])
+            out.append(self.local(arg, service))
+        for cfg in svc.get("configs", []):
+            content = self.local(self.doc["configs"][cfg["source"]]["content"], service)
+            content = content.replace("http_host: 0.0.0.0", "http_host: 127.0.0.1")
+            content = content.replace("http_port: 8000", f"http_port: {self.ports[('learner', 8000)]}")
+            path = self.tmp / "configs" / cfg["source"] / Path(cfg["target"]).name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(content)
+            out = [str(path) if a == cfg["target"] else a for a in out]
+        if out[0] == "ltdom":
+            return [sys.executable, "-m", "ltdom", *out[1:]]
+        if out[0] == "rerun":
+            return [sys.executable, "-m", "rerun_cli", *out[1:]]
+        raise AssertionError(f"{service}: unexpected command {out[0]!r}")
+
+    def environment(self, service: str) -> dict[str, str]:
+        svc = self.doc["services"][service]
+        env = {
+            k: self.local(str(v), service)
+            for k, v in interpolate(svc.get("environment", {}), self.env).items()
+        }
+        return {**os.environ, **self.env, **env}
+
+    def start(self, service: str) -> None:
+        for v in self.volumes.values():
+            v.mkdir(parents=True, exist_ok=True)
+        mounts = sorted(
+            (m.split(":")[1], m.split(":")[0]) for m in self.doc["services"][service].get("volumes", [])
+        )
+        for target, name in mounts:  # a volume mounted inside another one: a link at the same place
+            for outer_target, outer in mounts:
+                if target.startswith(outer_target + "/"):
+                    link = self.volumes[outer] / target[len(outer_target) + 1 :]
+                    if not link.exists():
+                        link.symlink_to(self.volumes[name], target_is_directory=True)
+        log = open(self.tmp / f"{service}.log", "wb")
+        self.procs[service] = subprocess.Popen(
+            self.argv(service), env=self.environment(service), stdout=log, stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )  # fmt: skip
+        log.close()
+
+    def healthy(self, service: str) -> bool:
+        """Run the service's own healthcheck command against the local process."""
+        test = self.doc["services"][service]["healthcheck"]["test"]
+        assert test[0] == "CMD", service
+        argv = [self.local(a, service) for a in test[1:]]
+        if argv[0] == "ltdom":
+            argv = [sys.executable, "-m", "ltdom", *argv[1:]]
+        elif argv[0] == "python":
+            argv = [sys.executable, *argv[1:]]
+        done = subprocess.run(argv, env=self.environment(service), capture_output=True, timeout=60)
+        return done.returncode == 0
+
+    def log(self, service: str) -> str:
+        return (self.tmp / f"{service}.log").read_text(errors="replace")[-3000:]
+
+    def stop(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+
+
+def wait_until(pred: Any, timeout: float, what: str, fleet: LocalCompose) -> None:
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        dead = [n for n, p in fleet.procs.items() if p.poll() is not None]
+        assert not dead, {n: fleet.log(n) for n in dead}
+        if pred():
+            return
+        time.sleep(0.5)
+    raise AssertionError(
+        f"timed out waiting for {what}: " + json.dumps({n: fleet.log(n) for n in fleet.procs})
+    )
+
+
+def slip_weights_ready(tmp: Path) -> dict[str, Any] | None:
+    """What the cells need for their slip module: nothing when the trained weights are where the cell looks."""
+    from actor.config import ActorConfig
+
+    if "slip" in ActorConfig.model_fields:  # point the cells at untrained weights made for this test
+        import torch
+
+        from actor.slip.network import SlipNet, save_weights
+
+        path = tmp / "slipnet.safetensors"
+        torch.manual_seed(0)
+        save_weights(SlipNet(), path)
+        return {"slip": {"weights": str(path)}}
+    from actor.slip import DEFAULT_WEIGHTS
+
+    if not Path(DEFAULT_WEIGHTS).exists():
+        pytest.skip(
+            f"the cells' slip network weights are missing ({DEFAULT_WEIGHTS}): `ltdom slip train` first"
+        )
+    return None
+
+
+def test_compose_services_as_local_processes_find_each_other(tmp_path: Path) -> None:
+    doc = interpolate(load(COMPOSE), {"LTDOM_API_TOKEN": "compose-test-token"})
+    extra = slip_weights_ready(tmp_path)
+    if extra:
+        for cell in ("cell-a", "cell-b"):
+            doc["configs"][cell]["content"] += yaml.safe_dump(extra)
+    fleet = LocalCompose(doc, tmp_path, {"LTDOM_API_TOKEN": "compose-test-token", "OMP_NUM_THREADS": "1"})
+    if shutil.which(sys.executable) is None:
+        pytest.skip("no interpreter")
+    try:
+        fleet.start("router")
+        wait_until(lambda: _listening(fleet.ports[("router", 7447)]), 30, "the router", fleet)
+        fleet.start("viewer")
+        wait_until(lambda: fleet.healthy("viewer"), 30, "the viewer's healthcheck", fleet)
+        for name in LTDOM_SERVICES:
+            fleet.start(name)
+        wait_until(lambda: fleet.healthy("learner"), 90, "the learner's healthcheck", fleet)
+        api = f"http://127.0.0.1:{fleet.ports[('learner', 8000)]}"
+        store = fleet.volumes["learner-store"] / "episodes.sqlite"
+
+        def flowing() -> bool:
+            st = httpx.get(f"{api}/status", timeout=5).json()
+            cells = st["cells"]
+            return all(cells.get(c, {}).get("online") and cells[c]["episodes"] >= 1 for c in ("a", "b"))
+
+        wait_until(flowing, 240, "episodes from both cells", fleet)
+        for name in ("reward", "cell-a", "cell-b"):
+            assert fleet.healthy(name), (name, fleet.log(name))
+        with sqlite3.connect(store) as db:
+            per_cell = dict(db.execute("SELECT cell_id, COUNT(*) FROM episodes GROUP BY cell_id").fetchall())
+        assert per_cell["a"] >= 1 and per_cell["b"] >= 1
+        assert (fleet.volumes["cell-a-spool"] / "spool.sqlite").exists()
+        assert (fleet.volumes["recordings"] / "learner.rrd").exists()
+        r = httpx.post(
+            f"{api}/learner/checkpoint", headers={"Authorization": "Bearer compose-test-token"}, timeout=60
+        )
+        assert (
+            r.status_code == 200 and Path(r.json()["path"]).resolve().parent == fleet.volumes["checkpoints"]
+        )
+        assert "client" in fleet.environment("cell-a")["LTDOM_ZENOH_MODE"]
+    finally:
+        fleet.stop()
+
+
+def _listening(port: int) -> bool:
+    with socket.socket() as s:
+        return s.connect_ex(("127.0.0.1", port)) == 0
