@@ -22,6 +22,7 @@ from actor.sender import EpisodeSender
 from actor.slip import configure as configure_slip
 from actor.spool import Spool
 from hardware.cell import Cell, SceneInfo
+from hardware.errors import SafetyStop
 from hardware.factory import build_cell
 from shared import keys
 from shared.codec import WireError
@@ -324,6 +325,8 @@ class Actor:
                 cell.safe_stop()
                 self.last_error = f"{type(exc).__name__}: {exc}"
                 self.rejected["aborted_episode"] += 1
+                if isinstance(exc, SafetyStop):
+                    self.rejected[f"safety_stop/{exc.reason}"] += 1
                 log.warning(
                     "cell %s: episode aborted, hand deflated and arm stopped: %s", cid, self.last_error
                 )

@@ -155,7 +155,9 @@ class Fleet:
             "reward": {
                 "zenoh": {"listen": [self.ep("reward")], "connect": []},
                 "db_path": str(data / "reward" / "registry.sqlite"),
-                "import_stacks": [str(self.dir / "stacks.yaml")],  # every sim cell's stack, written by spawn()
+                "import_stacks": [
+                    str(self.dir / "stacks.yaml")
+                ],  # every sim cell's stack, written by spawn()
             },
         }
         for i, cid in enumerate(self.ids):
@@ -188,7 +190,9 @@ class Fleet:
 
     def command(self, name: str) -> list[str]:
         """The command line that runs one of the fleet's services from its config file."""
-        service = ["actor"] if name.startswith("cell-") else ["reward", "serve"] if name == "reward" else [name]
+        service = (
+            ["actor"] if name.startswith("cell-") else ["reward", "serve"] if name == "reward" else [name]
+        )
         return [sys.executable, "-m", "ltdom", *service, "--config", str(self.dir / f"{name}.json")]
 
     def spawn_one(self, name: str) -> None:

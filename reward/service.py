@@ -122,6 +122,11 @@ class RewardService:
             if stored is not None:
                 return _replay(stored)
             stack = self.registry.stack(req.stack_id)
+            if req.purpose == "reset_check" and (stack is None or self.cfg.source == "reported"):
+                # nothing to read the first layer against: the cell's own reset stands
+                return RewardReply(
+                    req.episode_id, None, None, None, False, "reset not checked: no registered sequence"
+                )
             if self.cfg.source == "reported" or stack is None:
                 return self._reported(req, stack)
             if req.image is None:

@@ -157,5 +157,7 @@ class SACConfig(StrictModel):
     """Discount factor (episodes have length one, so it only matters for bootstrapping conventions)."""
     net_arch: list[int] = Field(default_factory=lambda: [64])
     """Hidden layers of the actor and critic MLP heads (S7: {64, 1} outer, {64, 4} inner = one of 64)."""
+    ent_coef_init: float = Field(1.0, gt=0)
+    """Initial entropy coefficient of SB3's automatic tuning ("auto" starts at 1.0; "auto_0.1" at 0.1)."""
     seed: int = 0
     """Seed for network initialisation and sampling."""

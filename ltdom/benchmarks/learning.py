@@ -256,6 +256,22 @@ def _blank(aux: np.ndarray) -> Observation:
     return Observation.from_dict({**{k: np.zeros(s, np.float32) for k, s in OBS_SHAPES.items()}, "aux": aux})
 
 
+class UniformPolicy:
+    """The random baseline: uniform raw outputs in [-1, 1] for both loops, whatever the mode."""
+
+    variant = Variant.OURS
+    version = 0
+
+    def __init__(self, seed: int) -> None:
+        self.rng = np.random.default_rng(seed)
+
+    def act(self, loop: str, obs: Observation, deterministic: bool) -> np.ndarray:
+        return self.rng.uniform(-1.0, 1.0, 1 if loop == "outer" else 4).astype(np.float32)
+
+
+Acting = DualPolicy | UniformPolicy
+
+
 class SimCell:
     """One simulated cell running the actor's trial sequence the fast way (hardware.sim.trial).
 
@@ -285,7 +301,7 @@ class SimCell:
         w = self.runner.world
         return str(w.layers.material[min(w.layer_index, w.n_layers - 1)].name)
 
-    def trial(self, policy: DualPolicy, mode: Mode) -> tuple[Episode, str]:
+    def trial(self, policy: Acting, mode: Mode) -> tuple[Episode, str]:
         """One trial; returns the episode (reward = exactly one layer) and the top layer's material."""
         det = mode is Mode.EVAL
         w = self.runner.world
@@ -356,7 +372,7 @@ class SimCell:
 
 def run_trials(
     cell: SimCell,
-    policy: DualPolicy,
+    policy: Acting,
     n: int,
     mode: Mode,
     tally: Tally,
@@ -371,7 +387,7 @@ def run_trials(
 
 
 def evaluate(
-    policy: DualPolicy, scenarios: Sequence[Scenario], trials: int, seed: int
+    policy: Acting, scenarios: Sequence[Scenario], trials: int, seed: int
 ) -> dict[str, dict[str, Any]]:
     """Deterministic (eval-mode) success of ``policy`` on each scenario, ``trials`` trials each."""
     out: dict[str, dict[str, Any]] = {}

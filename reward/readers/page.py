@@ -139,7 +139,9 @@ class PageReader:
         crops = [OcrEngine.crop(view.image, b.quad, pad=0.15) for b in short]
         upright = self.engine.recognize(crops)
         # a registered region fixes the layout and so the orientation; a free reading must rule out 6/9 flips
-        matched = [i for i, r in enumerate(upright) if normalise(r.text) in cands] if not view.oriented else []
+        matched = (
+            [i for i, r in enumerate(upright) if normalise(r.text) in cands] if not view.oriented else []
+        )
         upside: dict[int, Recognition] = dict(
             zip(
                 matched,

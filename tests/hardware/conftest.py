@@ -15,17 +15,6 @@ from hardware.sim.world import SimConfig, SimWorld
 IMPLEMENTATIONS = ["sim", "fake"]
 """sim: simulated devices; fake: the real drivers against protocol-level fakes of the same world."""
 
-SIM_PROPERTIES = {"test_oracle_beats_random", "test_render_is_fast"}
-"""Tests of the simulator itself (learnability, renderer speed): over the fakes they only run as slow."""
-
-
-@pytest.hookimpl(tryfirst=True)
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    for item in items:
-        if "[fake" in item.nodeid and item.name.split("[")[0] in SIM_PROPERTIES:
-            item.add_marker(pytest.mark.slow)
-
-
 MakeCell = Callable[..., Cell]
 
 

@@ -24,7 +24,9 @@ def test_read_prints_json_for_a_photo(tmp_path: Path) -> None:
     cv2.imwrite(str(blank), np.full((300, 400, 3), 200, np.uint8))
     proc = subprocess.run(
         [sys.executable, "-m", "ltdom", "reward", "read", str(photo), "--expect", "13,14,15"],
-        capture_output=True, text=True, timeout=120,
+        capture_output=True,
+        text=True,
+        timeout=120,
     )
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
@@ -39,10 +41,27 @@ def test_read_prints_json_for_a_photo(tmp_path: Path) -> None:
 
 def test_register_import_status(tmp_path: Path) -> None:
     db = str(tmp_path / "reg.sqlite")
-    r = runner.invoke(app, ["reward", "register", "--db", db, "--stack", "b1", "--material", "book", "--pages", "1-30",
-                            "--page-region", "0.5,0.5,1,1"])
+    r = runner.invoke(
+        app,
+        [
+            "reward",
+            "register",
+            "--db",
+            db,
+            "--stack",
+            "b1",
+            "--material",
+            "book",
+            "--pages",
+            "1-30",
+            "--page-region",
+            "0.5,0.5,1,1",
+        ],
+    )
     assert r.exit_code == 0 and "registered (30 layers" in r.stdout, r.stdout
-    again = runner.invoke(app, ["reward", "register", "--db", db, "--stack", "b1", "--material", "book", "--pages", "1-31"])
+    again = runner.invoke(
+        app, ["reward", "register", "--db", db, "--stack", "b1", "--material", "book", "--pages", "1-31"]
+    )
     assert again.exit_code == 2  # a different sequence under the same id needs --replace
     y = tmp_path / "s.yaml"
     y.write_text("stacks:\n  - {stack_id: f1, material: winter_fabric, codes: {count: 5}}\n")
@@ -59,13 +78,19 @@ def test_register_import_status(tmp_path: Path) -> None:
     stacks = json.loads(st.stdout)["stacks"]
     assert set(stacks) == {"b1", "f1", "h1"} and stacks["h1"]["kinds"] == ["page", "qr"]
     ex = runner.invoke(app, ["reward", "exhaust", "f1", "--db", db])
-    assert ex.exit_code == 0 and json.loads(runner.invoke(app, ["reward", "status", "--db", db, "--json"]).stdout)[
-        "stacks"]["f1"]["exhausted"]
+    assert (
+        ex.exit_code == 0
+        and json.loads(runner.invoke(app, ["reward", "status", "--db", db, "--json"]).stdout)["stacks"]["f1"][
+            "exhausted"
+        ]
+    )
 
 
 def test_reward_group_without_a_command_still_serves() -> None:
     bad = subprocess.run(
         [sys.executable, "-m", "ltdom", "reward", "--config", "/nonexistent/reward.yaml"],
-        capture_output=True, text=True, timeout=60,
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert bad.returncode == 2 and "cannot start" in bad.stderr

@@ -31,7 +31,9 @@ def test_after_an_unknown_only_nothing_moved_is_certain() -> None:
     same = judge(STACK, at(3, uncertain=True), 3)
     assert same.reward == 0.0 and not same.uncertain
     on = judge(STACK, at(3, uncertain=True), 4)
-    assert on.reward is None and on.position == 4 and not on.uncertain  # position re-established, reward unknown
+    assert (
+        on.reward is None and on.position == 4 and not on.uncertain
+    )  # position re-established, reward unknown
 
 
 def test_reset_when_the_last_layer_is_on_top_or_the_stack_is_exhausted() -> None:

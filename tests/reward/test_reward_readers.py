@@ -25,8 +25,15 @@ def test_page_numbers_on_stress_frames_are_right_or_unknown(reader: IdentityRead
         ids = [str(p + k) for k in range(5)]
         truth = ids[int(rng.integers(0, 4))]
         layout = list(LAYOUT_REGIONS)[i % 3]
-        f = render_frame(truth, "page", ("book", "coated_paper", "plastic_paper")[i % 3], rng,
-                         tilt_deg=float(rng.uniform(0, 60)), layout=layout, distractors=ids)  # type: ignore[arg-type]
+        f = render_frame(
+            truth,
+            "page",
+            ("book", "coated_paper", "plastic_paper")[i % 3],
+            rng,
+            tilt_deg=float(rng.uniform(0, 60)),
+            layout=layout,
+            distractors=ids,
+        )  # type: ignore[arg-type]
         r = reader.read([f.image], pages(ids), f.region)
         assert r.identity in (None, truth), (i, truth, r)
         right += r.identity == truth
@@ -152,7 +159,7 @@ def test_bad_images_are_refused() -> None:
 def test_blank_and_noise_frames_are_unknown(reader: IdentityReader) -> None:
     rng = np.random.default_rng(0)
     for img in (np.full((480, 640, 3), 128, np.uint8), rng.integers(0, 255, (480, 640, 3), dtype=np.uint8)):
-        r = reader.read([img], pages(["1", "2", "3"]) + [Candidate("x:0001", "qr")])
+        r = reader.read([img], [*pages(["1", "2", "3"]), Candidate("x:0001", "qr")])
         assert r.identity is None
 
 

@@ -36,13 +36,30 @@ def test_shorthands_expand_to_layers() -> None:
     ("entry", "fragment"),
     [
         ({"stack_id": "Book 1", "material": "book", "pages": {"first": 1, "last": 3}}, "stack_id"),
-        ({"stack_id": "b", "material": "book", "kind": "page", "sequence": ["1", "2", "1"]}, "both carry identity '1'"),
+        (
+            {"stack_id": "b", "material": "book", "kind": "page", "sequence": ["1", "2", "1"]},
+            "both carry identity '1'",
+        ),
         ({"stack_id": "b", "material": "book", "pages": {"first": 1, "last": 1}}, "at least 2"),
         ({"stack_id": "b", "material": "book", "pages": {"first": 5, "last": 1}}, "from first up to last"),
         ({"stack_id": "b", "material": "book", "sequence": ["1", "2"]}, "needs kind"),
-        ({"stack_id": "b", "material": "book", "kind": "page", "sequence": [" 1", "2"]}, "surrounding spaces"),
-        ({"stack_id": "b", "material": "book", "pages": {"first": 1, "last": 4}, "reset_at": 4}, "at most layers - 1"),
-        ({"stack_id": "b", "material": "book", "pages": {"first": 1, "last": 4}, "page_region": [0.5, 0, 0.4, 1]}, "region"),
+        (
+            {"stack_id": "b", "material": "book", "kind": "page", "sequence": [" 1", "2"]},
+            "surrounding spaces",
+        ),
+        (
+            {"stack_id": "b", "material": "book", "pages": {"first": 1, "last": 4}, "reset_at": 4},
+            "at most layers - 1",
+        ),
+        (
+            {
+                "stack_id": "b",
+                "material": "book",
+                "pages": {"first": 1, "last": 4},
+                "page_region": [0.5, 0, 0.4, 1],
+            },
+            "region",
+        ),
         ({"stack_id": "b", "material": "book", "pages": {"first": 1, "last": 4}, "colour": "red"}, "colour"),
         ({"stack_id": "b", "material": "book"}, "exactly one of"),
     ],
@@ -64,7 +81,9 @@ def test_yaml_and_csv_files(tmp_path: Path) -> None:
     recs = load_file(y)
     assert [r.stack_id for r in recs] == ["b1", "f1"] and recs[0].page_region == (0.5, 0.4, 0.9, 0.8)
     c = tmp_path / "maker.csv"
-    c.write_text("stack_id,material,index,identity,kind\nh1,hybrid,0,h1:0000,qr\nh1,hybrid,1,2,page\nh1,hybrid,2,h1:0002,qr\n")
+    c.write_text(
+        "stack_id,material,index,identity,kind\nh1,hybrid,0,h1:0000,qr\nh1,hybrid,1,2,page\nh1,hybrid,2,h1:0002,qr\n"
+    )
     (h,) = load_file(c)
     assert [x.kind for x in h.layers] == ["qr", "page", "qr"]
     bad = tmp_path / "bad.csv"
@@ -100,12 +119,27 @@ def test_register_is_idempotent_and_never_silently_changes_a_stack(tmp_path: Pat
 def test_judgements_are_stored_once_with_the_position(tmp_path: Path) -> None:
     with Registry(tmp_path / "r.sqlite") as reg:
         reg.register(book())
-        row = {"episode_id": "e1", "cell_id": "a", "stack_id": "book-1", "purpose": "judge", "position_before": 0,
-               "identity": "2", "confidence": 0.99, "reward": 1.0, "layers_lifted": 1, "reported_layers": 1,
-               "reset": 0, "detail": "", "read_ms": 50.0, "judged_at": 1.0}
+        row = {
+            "episode_id": "e1",
+            "cell_id": "a",
+            "stack_id": "book-1",
+            "purpose": "judge",
+            "position_before": 0,
+            "identity": "2",
+            "confidence": 0.99,
+            "reward": 1.0,
+            "layers_lifted": 1,
+            "reported_layers": 1,
+            "reset": 0,
+            "detail": "",
+            "read_ms": 50.0,
+            "judged_at": 1.0,
+        }
         pos = CellPosition("a", "book-1", 1, False, "ready", 0, 0)
         assert reg.commit_judgement(row, pos, [("note", "x")], {"reward/frames": 1.0})
-        assert not reg.commit_judgement(row, CellPosition("a", "book-1", 3, False, "ready", 0, 0), [], {"reward/frames": 1.0})
+        assert not reg.commit_judgement(
+            row, CellPosition("a", "book-1", 3, False, "ready", 0, 0), [], {"reward/frames": 1.0}
+        )
         cell = reg.cell("a")
         assert cell is not None and cell.position == 1
         assert reg.metrics()["reward/frames"] == 1.0

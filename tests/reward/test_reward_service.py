@@ -10,6 +10,7 @@ import threading
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
+from typing import ClassVar
 
 import cv2
 import msgpack
@@ -34,26 +35,45 @@ def page_image(number: str, seed: int = 0) -> np.ndarray:
     rng = np.random.default_rng(seed)
     img = np.full((480, 640, 3), (222, 236, 244), np.uint8)
     for y in range(40, 300, 22):
-        words = " ".join(str(rng.choice(["layer", "page", "grasp", "12", "7", "stack", "the"])) for _ in range(8))
+        words = " ".join(
+            str(rng.choice(["layer", "page", "grasp", "12", "7", "stack", "the"])) for _ in range(8)
+        )
         cv2.putText(img, words, (30, y), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (40, 40, 40), 1, cv2.LINE_AA)
     cv2.putText(img, number, (540, 430), cv2.FONT_HERSHEY_DUPLEX, 1.0, (30, 30, 30), 2, cv2.LINE_AA)
     return img
 
 
-def request(image: np.ndarray | None, *, cell: str = "a", stack: str = "book-6", reported: int | None = None,
-            purpose: str | None = None, episode: str | None = None) -> RewardRequest:
+def request(
+    image: np.ndarray | None,
+    *,
+    cell: str = "a",
+    stack: str = "book-6",
+    reported: int | None = None,
+    purpose: str | None = None,
+    episode: str | None = None,
+) -> RewardRequest:
     return RewardRequest(cell, episode or str(uuid.uuid4()), stack, "book", 0, 6, reported, image, purpose)
 
 
 def make_service(tmp: Path, reader: IdentityReader, **kw: object) -> RewardService:
     with Registry(tmp / "reg.sqlite") as reg:
-        reg.register(validate({"stack_id": "book-6", "material": "book", "pages": {"first": 1, "last": 6},
-                               "page_region": list(REGION)}))
+        reg.register(
+            validate(
+                {
+                    "stack_id": "book-6",
+                    "material": "book",
+                    "pages": {"first": 1, "last": 6},
+                    "page_region": list(REGION),
+                }
+            )
+        )
     cfg = RewardConfig(db_path=tmp / "reg.sqlite", **kw)  # type: ignore[arg-type]
     return RewardService(cfg, reader=reader)
 
 
-def test_rewards_follow_the_pages_and_the_stack_resets_at_its_end(tmp_path: Path, reader: IdentityReader) -> None:
+def test_rewards_follow_the_pages_and_the_stack_resets_at_its_end(
+    tmp_path: Path, reader: IdentityReader
+) -> None:
     svc = make_service(tmp_path, reader)
     first = svc.answer(request(page_image("2"), reported=1))
     assert (first.reward, first.layers_lifted, first.identity, first.reset) == (1.0, 1, "2", False)
@@ -112,7 +132,7 @@ def test_requests_that_cannot_be_answered(tmp_path: Path, reader: IdentityReader
 
 
 class _Hook(http.server.BaseHTTPRequestHandler):
-    calls: list[dict[str, str]] = []
+    calls: ClassVar[list[dict[str, str]]] = []
 
     def do_POST(self) -> None:
         body = self.rfile.read(int(self.headers["Content-Length"]))
@@ -141,8 +161,14 @@ def test_reset_actions_run_before_the_first_layer_is_checked(
     action = {
         "http": {"kind": "http", "url": hook},
         "digital_output": {"kind": "digital_output", "path": str(gpio), "pulse_s": 0.05},
-        "command": {"kind": "command", "argv": [sys.executable, "-c",
-                                                f"import sys; open({str(marker)!r}, 'w').write(' '.join(sys.argv[1:]))"]},
+        "command": {
+            "kind": "command",
+            "argv": [
+                sys.executable,
+                "-c",
+                f"import sys; open({str(marker)!r}, 'w').write(' '.join(sys.argv[1:]))",
+            ],
+        },
         "operator": {"kind": "operator"},
     }[kind]
     _Hook.calls.clear()
@@ -190,16 +216,30 @@ def test_over_zenoh_malformed_queries_get_errors_and_the_service_stays_up(
 ) -> None:
     ep = free_endpoint()
     with Registry(tmp_path / "reg.sqlite") as reg:
-        reg.register(validate({"stack_id": "book-6", "material": "book", "pages": {"first": 1, "last": 6},
-                               "page_region": list(REGION)}))
+        reg.register(
+            validate(
+                {
+                    "stack_id": "book-6",
+                    "material": "book",
+                    "pages": {"first": 1, "last": 6},
+                    "page_region": list(REGION),
+                }
+            )
+        )
     stop = threading.Event()
-    svc = RewardService(RewardConfig(zenoh=ZenohConfig(listen=[ep]), db_path=tmp_path / "reg.sqlite"), stop, reader)
+    svc = RewardService(
+        RewardConfig(zenoh=ZenohConfig(listen=[ep]), db_path=tmp_path / "reg.sqlite"), stop, reader
+    )
     t = threading.Thread(target=svc.run, daemon=True)
     t.start()
     img_bad = {"dtype": "uint8", "shape": [480, 640, 3], "data": b"\0" * 100}
-    corrupt = msgpack.packb({**request(None).body(), "type": "reward_request", "schema": [1, 0], "image": img_bad})
+    corrupt = msgpack.packb(
+        {**request(None).body(), "type": "reward_request", "schema": [1, 0], "image": img_bad}
+    )
     four = {"dtype": "uint8", "shape": [64, 64, 4], "data": b"\0" * (64 * 64 * 4)}
-    channels = msgpack.packb({**request(None).body(), "type": "reward_request", "schema": [1, 0], "image": four})
+    channels = msgpack.packb(
+        {**request(None).body(), "type": "reward_request", "schema": [1, 0], "image": four}
+    )
     cases = {
         "garbage": (keys.reward("a"), b"\x93\x00garbage"),
         "wrong cell": (keys.reward("b"), encode(request(page_image("2")))),

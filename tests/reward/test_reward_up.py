@@ -3,17 +3,20 @@ goes on; the summary shows the resets, and the read identities never disagree wi
 
 from __future__ import annotations
 
+import sqlite3
 from pathlib import Path
 
+import pytest
 from rich.console import Console
 
 from ltdom.up import UpOptions, print_summary, up
 
 
+@pytest.mark.slow
 def test_up_resets_exhausted_stacks_and_continues(tmp_path: Path) -> None:
     opts = UpOptions(
-        cells=1,
-        episodes=14,
+        cells=2,
+        episodes=24,
         run_dir=tmp_path / "run",
         timeout_s=240,
         progress=False,
@@ -21,12 +24,18 @@ def test_up_resets_exhausted_stacks_and_continues(tmp_path: Path) -> None:
     )
     summary = up(opts, Console(stderr=True))
     assert not summary.get("failure"), summary.get("failure")
-    assert summary["lost"] == 0 and summary["episodes_stored"] >= 14
+    assert summary["lost"] == 0 and summary["episodes_stored"] >= 24
     rw = summary["reward"]
-    assert rw["resets_sent"]["a"] >= 2, rw  # 4 layers: a reset whenever the last one comes on top
-    assert rw["resets"]["a"] >= rw["resets_sent"]["a"], rw  # each one confirmed by reading the first page
+    for c in ("a", "b"):
+        assert rw["resets_sent"][c] >= 1, rw  # 4 layers: a reset whenever the last one comes on top
+        assert rw["resets"][c] >= rw["resets_sent"][c], rw  # each one confirmed by reading the first page
     assert rw["disagreements"] == 0 and rw["wrong_vs_sim"] == 0, rw
-    assert sum(rw["unknown"].values()) <= 0.25 * sum(rw["judged"].values()), rw
+    # the only unknowns: grasps that took every remaining layer, leaving nothing on the plane to read
+    db = sqlite3.connect(tmp_path / "run" / "data" / "reward" / "registry.sqlite")
+    unknown = db.execute(
+        "SELECT position_before, reported_layers FROM judgements WHERE purpose = 'judge' AND reward IS NULL"
+    ).fetchall()
+    assert all(before + held >= 4 for before, held in unknown), unknown
     console = Console(record=True, width=200)
     print_summary(summary, console)
     assert "stack resets a:" in console.export_text()
