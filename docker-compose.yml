@@ -50,6 +50,10 @@ services:
     configs:
       - source: learner
         target: /etc/ltdom/learner.yaml
+    depends_on:
+      <<: *after-router
+      viewer:
+        condition: service_started
     ports:
       - "127.0.0.1:${LTDOM_HTTP_PORT:-8000}:8000"
     volumes:
@@ -93,6 +97,8 @@ services:
         condition: service_started
       reward:
         condition: service_started
+      viewer:
+        condition: service_started
     healthcheck:
       test: ["CMD", "ltdom", "status", "--alive", "a"]
       interval: 10s
@@ -114,6 +120,8 @@ services:
       learner:
         condition: service_started
       reward:
+        condition: service_started
+      viewer:
         condition: service_started
     healthcheck:
       test: ["CMD", "ltdom", "status", "--alive", "b"]

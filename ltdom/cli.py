@@ -16,9 +16,9 @@ from ltdom.commands.eval import bench_learner, bench_learning, eval_command
 from ltdom.commands.faults import faults as faults_command
 from ltdom.commands.reward import app as reward_app
 from ltdom.commands.router import router as router_command
+from ltdom.commands.sim import app as sim_app
 from ltdom.commands.slip import app as slip_app
 from ltdom.commands.slip import bench_slip
-from ltdom.commands.sim import app as sim_app
 from ltdom.commands.status import status as status_command
 
 app = typer.Typer(add_completion=False, no_args_is_help=True, help="ltdom: learning to singulate one layer.")

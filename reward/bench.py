@@ -9,7 +9,7 @@ Stress set: frames of reward.synth, written independently of the sim (other font
 degrees, glare, distractor numbers that equal the candidates, occluding fingers).
 
 Baselines measured in the same run: a free reading of the whole frame (rapidocr's own pipeline, the most
-confident number taken) on a subset of page frames, and OpenCV's QR detector on the QR frames.
+confident number taken) on a few page frames of each set, and OpenCV's QR detector on the sim's QR frames.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ SIM_MATERIALS = (
     "pancakes",
 )
 GROUP_FRAMES = 25
-BASELINE_PAGES = 20
+BASELINE_PAGES = 15
 """The free whole-image reading takes about a second a frame: a small subset is enough to show its failures."""
 LAYERS_AHEAD = 4
 
@@ -157,7 +157,13 @@ def sim_frames(
                     qr_subset.append((img, t.identity_after))
 
 
-def stress_frames(n: int, seed: int, reader: IdentityReader, tally: _Tally) -> None:
+def stress_frames(
+    n: int,
+    seed: int,
+    reader: IdentityReader,
+    tally: _Tally,
+    page_subset: list[tuple[np.ndarray, str]] | None = None,
+) -> None:
     """Independent synthetic frames: harder than the sim (perspective, glare, adversarial distractors)."""
     rng = np.random.default_rng(seed + 7)
     mats = ("book", "coated_paper", "plastic_paper", "fabric_booklet", "hybrid")
@@ -183,6 +189,8 @@ def stress_frames(n: int, seed: int, reader: IdentityReader, tally: _Tally) -> N
             r.elapsed_ms,
             {"material": material, "tilt": _tilt_bucket(tilt), "kind": kind},
         )
+        if kind == "page" and page_subset is not None and len(page_subset) < BASELINE_PAGES:
+            page_subset.append((f.image, f.truth))
 
 
 def _free_baseline(frames: list[tuple[np.ndarray, str]]) -> dict[str, Any]:
@@ -265,12 +273,13 @@ def run(
         "sim": main,
         "wall_s": round(time.time() - t0, 1),
     }
+    stress_pages: list[tuple[np.ndarray, str]] = []
     if stress:
         st = _Tally()
-        stress_frames(stress, seed, reader, st)
+        stress_frames(stress, seed, reader, st, stress_pages)
         out["stress"] = st.result()
     if baseline:
-        out["baseline_free_reading"] = _free_baseline(pages)
+        out["baseline_free_reading"] = {"sim": _free_baseline(pages), "stress": _free_baseline(stress_pages)}
         out["baseline_qr"] = _qr_baseline(qrs[:300], reader)
     out["machine"] = {
         "threads": threads,

@@ -159,15 +159,26 @@ class RewardService:
         note = ""
         if pos.state == "resetting":
             # the cell was told to reset and judged again without a confirmed check: assume it did
-            pos = replace(pos, position=0, uncertain=False)
+            pos = replace(pos, position=0, uncertain=False, state="ready")
             note = " (reset not confirmed by a check)"
         lost = pos.misses >= LOST_AFTER
         lo, hi = (0, len(stack.layers) - 1) if lost else window(stack, pos, self.cfg.reader.layers_ahead)
         reading = self._read(image, stack, lo, hi)
         index = None if reading.identity is None else stack.index_of(reading.identity)
-        if index is not None and index < pos.position:  # only in a whole-stack search: the position was lost
-            pos = replace(pos, position=index, uncertain=True)
-        verdict = judge(stack, pos, index, self.registry.exhausted(stack.stack_id))
+        exhausted = self.registry.exhausted(stack.stack_id)
+        if lost and index is not None:  # the whole stack was searched: where it stands, not what moved
+            v = judge(stack, replace(pos, position=index), index, exhausted)
+            verdict = Verdict(
+                None,
+                None,
+                v.identity,
+                index,
+                False,
+                v.reset,
+                f"position found again at layer {index} after {pos.misses} unknown readings: reward unknown",
+            )
+        else:
+            verdict = judge(stack, pos, index, exhausted)
         metrics = {"reward/frames": 1.0, "reward/read_ms": reading.elapsed_ms}
         if verdict.reward is None:
             metrics["reward/unknown"] = 1.0

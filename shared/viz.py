@@ -151,13 +151,19 @@ class Recorder:
 
     def flush(self) -> None:
         if self.stream is not None:
-            self.stream.flush()
+            try:
+                self.stream.flush()
+            except RuntimeError as exc:  # a viewer that is gone must never take a service down
+                log.warning("rerun: %s", exc)
 
     def close(self) -> None:
         """Flush and finish the file (with its footer); the recorder is a no-op afterwards."""
         if self.stream is not None:
-            self.stream.flush()
-            self.stream.disconnect()
+            self.flush()
+            try:
+                self.stream.disconnect()
+            except RuntimeError as exc:
+                log.warning("rerun: %s", exc)
             self.stream = None
 
 

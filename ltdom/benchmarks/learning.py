@@ -712,7 +712,7 @@ def plot_heatmap(final: Mapping[str, Mapping[str, float]], path: Path, title: st
     variants = list(final)
     cols = list(dict.fromkeys(s for v in variants for s in final[v]))
     grid = np.array([[final[v].get(s, np.nan) for s in cols] for v in variants], dtype=float)
-    fig, ax = plt.subplots(figsize=(1.0 + 0.9 * len(cols), 1.2 + 0.5 * len(variants)))
+    fig, ax = plt.subplots(figsize=(2.0 + 0.62 * len(cols), 2.0 + 0.45 * len(variants)))
     im = ax.imshow(grid * 100, vmin=0, vmax=100, cmap="viridis", aspect="auto")
     ax.set_xticks(range(len(cols)), cols, rotation=40, ha="right", fontsize=8)
     ax.set_yticks(range(len(variants)), variants)

@@ -189,9 +189,10 @@ def bench_learning(
         trials=trials,
         at=at,
         scenarios=scns,
+        scenario_file=scenario,
         checkpoint_dir=checkpoints,
     )
-    result = run(opts, out, log=lambda m: err.print(m), resume=resume)
+    result = run(opts, out, log=lambda m: err.print(m), resume=resume, jobs=jobs)
     if plots is not None:
         n = result["seeds"]
         plot_heatmap(

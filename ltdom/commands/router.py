@@ -17,10 +17,14 @@ log = logging.getLogger("ltdom.router")
 def router_config(listen: list[str], connect: list[str], multicast: bool) -> object:
     """A zenoh.Config for a router on explicit endpoints (multicast scouting off unless asked for)."""
     import zenoh
+    from pydantic import ValidationError
 
-    from shared.config import ZenohConfig
+    from shared.config import ConfigError, ZenohConfig
 
-    ZenohConfig(listen=listen, connect=connect)  # same endpoint rules as every service; raises on a bad one
+    try:  # the same endpoint rules as every service
+        ZenohConfig(listen=listen, connect=connect)
+    except ValidationError as exc:
+        raise ConfigError("; ".join(f"{e['loc'][0]}: {e['msg']}" for e in exc.errors())) from None
     c = zenoh.Config()
     c.insert_json5("mode", json.dumps("router"))
     c.insert_json5("listen/endpoints", json.dumps(listen))

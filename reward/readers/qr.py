@@ -29,7 +29,7 @@ class QrReader:
 
         self.cfg = cfg or QrReaderConfig()
         self._zx = zxingcpp
-        self._formats = (zxingcpp.BarcodeFormat.QRCode, zxingcpp.BarcodeFormat.MicroQRCode)
+        self._formats = zxingcpp.barcode_formats_from_str("QRCode,MicroQRCode")
 
     def decode(self, image: np.ndarray) -> list[tuple[str, tuple[float, float]]]:
         """Every payload found, with its centre in frame pixels; tries harder views only when needed."""

@@ -102,6 +102,23 @@ def test_compose_files_validate_against_the_compose_spec() -> None:
     assert errors(broken)
 
 
+def test_hardware_override_and_its_example_config() -> None:
+    from actor.config import ActorConfig
+    from shared.config import load_config
+
+    hw = load(HARDWARE)
+    cell = hw["services"]["cell-a"]
+    assert cell["build"]["args"]["EXTRAS"] == "hw" and cell["devices"]
+    (cfg,) = cell["configs"]
+    assert cfg["target"] == load(COMPOSE)["services"]["cell-a"]["configs"][0]["target"], (
+        "replaces the sim config"
+    )
+    with pytest.raises(KeyError, match="LTDOM_CELL_A_CONFIG"):
+        interpolate(hw["configs"], {})
+    example = load_config(ActorConfig, ROOT / "deploy" / "cell-a.hardware.example.yaml")
+    assert example.cell_id == "a" and example.hardware.kind == "real"
+
+
 def test_compose_wiring() -> None:
     doc = load(COMPOSE)
     services = doc["services"]
@@ -275,6 +292,7 @@ def slip_weights_ready(tmp: Path) -> dict[str, Any] | None:
     return None
 
 
+@pytest.mark.slow  # five processes and the viewer: 35-45 s on two shared cores
 def test_compose_services_as_local_processes_find_each_other(tmp_path: Path) -> None:
     doc = interpolate(load(COMPOSE), {"LTDOM_API_TOKEN": "compose-test-token"})
     extra = slip_weights_ready(tmp_path)

@@ -170,3 +170,41 @@ def test_frames_vote(reader: IdentityReader) -> None:
     one = reader.read([f.image], pages(["16", "17", "18"]), f.region)
     both = reader.read([blank, f.image], pages(["16", "17", "18"]), f.region)
     assert one.identity == "17" and both.identity == "17"  # a frame that reads nothing abstains
+
+
+def test_photographs_and_plots_from_matplotlib(reader: IdentityReader) -> None:
+    """matplotlib's sample photographs (no numbers in them) and a chart it draws itself, whose tick labels are
+    isolated numbers: nothing that is not in the picture is ever read."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    data = Path(matplotlib.get_data_path()) / "sample_data"
+    for name in ("grace_hopper.jpg", "Minduka_Present_Blue_Pack.png"):
+        photo = cv2.imread(str(data / name))
+        if photo is None:
+            continue
+        h, w = photo.shape[:2]
+        tilt = cv2.getPerspectiveTransform(
+            np.float32([[0, 0], [w, 0], [w, h], [0, h]]),
+            np.float32([[w * 0.1, h * 0.05], [w * 0.95, 0], [w, h], [0, h * 0.9]]),
+        )
+        warped = cv2.warpPerspective(photo, tilt, (w, h))
+        cv2.rectangle(warped, (w // 3, 0), (w // 3 + 40, h // 2), (190, 190, 190), -1)  # a finger
+        for img in (photo, warped):
+            r = reader.read([img], [*pages([str(v) for v in range(1, 40)]), Candidate("stack:0001", "qr")])
+            assert r.identity is None, (name, r)
+    fig, ax = plt.subplots(figsize=(6.4, 4.8), dpi=100)
+    ax.plot(range(11), [v * v for v in range(11)])
+    ax.set_xticks(range(0, 11, 2))
+    ax.set_yticks([0, 25, 50, 75, 100])
+    fig.canvas.draw()
+    chart = cv2.cvtColor(np.asarray(fig.canvas.buffer_rgba())[..., :3], cv2.COLOR_RGB2BGR)
+    plt.close(fig)
+    shown = {"0", "2", "4", "6", "8", "10", "25", "50", "75", "100"}
+    assert reader.read([chart], pages(["11", "12", "13", "14"])).identity is None
+    r = reader.read([chart], pages(["3", "4", "5"]))
+    assert r.identity in (None, "4"), r
+    r = reader.read([chart], pages(["6", "7", "8"]))  # two of them on the axis: several visible
+    assert r.identity is None or r.identity in shown, r

@@ -344,6 +344,7 @@ def test_every_message_refuses_to_decode_as_another_type(name: str) -> None:
 OPTIONAL_FIELDS = {
     "episode": {"slip", "identity", "reward_confidence"},
     "reward_reply": {"confidence"},
+    "reward_request": {"purpose"},
     "cell_status": {"rejected"},
 }
 
