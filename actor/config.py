@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, field_validator
 
@@ -44,6 +45,12 @@ class ActorConfig(StrictModel):
     """Seconds between CellStatus heartbeats."""
     seed: int = 0
     """Seed for exploration sampling."""
+    learner_silence_s: float | None = Field(30.0, gt=0)
+    """Watchdog: act on a stale policy when neither heartbeat nor parameters came from the learner this long."""
+    max_params_age_s: float | None = Field(None, gt=0)
+    """Watchdog: act on a stale policy when the newest parameters are older than this (none: no limit)."""
+    on_stale: Literal["pause", "continue"] = "pause"
+    """What a cell does on a stale policy: pause until the learner is back, or keep acting; both say why."""
     min_episode_s: float = Field(0.0, ge=0)
     """Pace episodes to last at least this long (for simulated cells; a real robot sets its own pace)."""
     slip: SlipConfig = Field(default_factory=SlipConfig)

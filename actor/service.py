@@ -31,6 +31,7 @@ from shared.messages import (
     CellStatus,
     Control,
     ControlCommand,
+    LearnerStatus,
     PolicyParams,
     RewardReply,
     RewardRequest,
@@ -93,11 +94,22 @@ class Actor:
         self.episodes_this_run = 0
         self.rec = Recorder(f"cell-{cfg.cell_id}", cfg.recording_id, cfg.recording, cfg.viewer_url)
         self.beat_now = threading.Event()
+        self.learner_seen = time.monotonic()
+        self.stale_reason: str | None = None
 
     # --- Zenoh callbacks (run on Zenoh threads: keep them short) ------------------------------------------
 
     def _on_params(self, sample: zenoh.Sample) -> None:
+        self.learner_seen = time.monotonic()
         self.params.offer(sample.payload.to_bytes())
+
+    def _on_learner(self, sample: zenoh.Sample) -> None:
+        try:
+            decode(LearnerStatus, sample.payload.to_bytes())
+        except WireError as exc:
+            self.rejected[exc.reason] += 1
+            return
+        self.learner_seen = time.monotonic()
 
     def _on_control(self, sample: zenoh.Sample) -> None:
         try:
@@ -125,6 +137,36 @@ class Actor:
             self.last_error = str(exc)
             log.error("cannot load parameters: %s", exc)
 
+    def _stale_policy(self) -> bool:
+        """The watchdog: True (and the cell waits, paused) when the learner is silent or the policy too old.
+
+        With ``on_stale = continue`` the cell keeps acting and only reports why in its status.
+        """
+        reason = None
+        silent = time.monotonic() - self.learner_seen
+        if self.cfg.learner_silence_s is not None and silent > self.cfg.learner_silence_s:
+            reason = f"stale policy: learner silent for {silent:.0f} s"
+        params = self.params.newest()
+        if reason is None and self.cfg.max_params_age_s is not None and params is not None:
+            age = time.time() - params.created_at
+            if age > self.cfg.max_params_age_s:
+                reason = f"stale policy: parameters v{params.version} are {age:.0f} s old"
+        if reason != self.stale_reason:
+            self.stale_reason = reason
+            if reason is not None:
+                log.warning("cell %s: %s (%s)", self.cfg.cell_id, reason, self.cfg.on_stale)
+                self.last_error = reason
+            elif self.last_error and self.last_error.startswith("stale policy"):
+                self.last_error = None
+            self.beat_now.set()
+        if reason is None or self.cfg.on_stale == "continue":
+            return False
+        if self.state is not CellState.PAUSED:
+            self.state = CellState.PAUSED
+            self.beat_now.set()
+        self.stop.wait(0.2)
+        return True
+
     # --- control ------------------------------------------------------------------------------------------
 
     def _apply_controls(self, cell: Cell) -> None:
@@ -134,7 +176,9 @@ class Actor:
             except queue.Empty:
                 return
             log.info("cell %s: control %s %s", self.cfg.cell_id, c.command.value, c.reason)
-            self._log_event(f"control: {c.command.value}{f' {c.mode.value}' if c.mode else ''} {c.reason}".strip())
+            self._log_event(
+                f"control: {c.command.value}{f' {c.mode.value}' if c.mode else ''} {c.reason}".strip()
+            )
             self.beat_now.set()
             if c.command is ControlCommand.PAUSE:
                 self.paused = True
@@ -186,7 +230,11 @@ class Actor:
 
     def _reward_fn(self, session: zenoh.Session):  # type: ignore[no-untyped-def]
         def ask(
-            episode_id: str, scene: SceneInfo, reported: int | None, image: np.ndarray, purpose: str | None = None
+            episode_id: str,
+            scene: SceneInfo,
+            reported: int | None,
+            image: np.ndarray,
+            purpose: str | None = None,
         ) -> RewardReply | None:
             req = RewardRequest(
                 cell_id=self.cfg.cell_id,
@@ -233,7 +281,9 @@ class Actor:
             success_rate=float(np.mean(self.rewards)) if self.rewards else None,
             last_error=self.last_error,
             sent_at=time.time(),
-            rejected=dict(self.rejected + self.params.rejected + (self.sender.rejected if self.sender else Counter())),
+            rejected=dict(
+                self.rejected + self.params.rejected + (self.sender.rejected if self.sender else Counter())
+            ),
         )
 
     def _heartbeat(self, session: zenoh.Session, spool: Spool) -> None:
@@ -257,6 +307,7 @@ class Actor:
                 session.declare_subscriber(keys.PARAMS, self._on_params),
                 session.declare_subscriber(keys.control(cid), self._on_control),
                 session.declare_subscriber(keys.CONTROL_ALL, self._on_control),
+                session.declare_subscriber(keys.LEARNER_STATUS, self._on_learner),
             ]
             token = session.liveliness().declare_token(keys.alive(cid))
             if spool.pending_count():
@@ -314,6 +365,8 @@ class Actor:
                 self.state = CellState.WAITING_PARAMS
                 self._fetch_latest(session)
                 continue
+            if self._stale_policy():
+                continue
             self.state = CellState.RUNNING
             seq = spool.next_seq()
             paced_until = time.monotonic() + self.cfg.min_episode_s
@@ -347,6 +400,7 @@ class Actor:
 
     def _log_trial(self, trial: Trial) -> None:
         log_trial(self.rec, trial, float(np.mean(self.rewards)) if self.rewards else None)
+
 
 def main(cfg: ActorConfig, stop: threading.Event | None = None) -> None:
     """Run one cell until stopped or ``max_episodes`` are done."""

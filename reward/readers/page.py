@@ -59,6 +59,8 @@ class PageReaderConfig:
     """A region is scaled up (at most 2.5x) to about this many pixels on its long side before detection."""
     second_pass: bool = True
     """When nothing is read, try once more on a contrast-enhanced, enlarged view."""
+    max_short: int = 48
+    """More short texts than this in view (sensor noise, a table) is unknown without reading them all."""
 
 
 @dataclass(frozen=True)
@@ -135,6 +137,10 @@ class PageReader:
                 short.append(g)
         if not short:
             return _Pass(None, 0.0, "no short text found", (), False)
+        if len(short) > self.cfg.max_short:
+            return _Pass(
+                None, 0.0, f"{len(short)} short texts in view: not a page margin (noise or a table)", (), True
+            )
         body = _Body.of(lines)
         crops = [OcrEngine.crop(view.image, b.quad, pad=0.15) for b in short]
         upright = self.engine.recognize(crops)
