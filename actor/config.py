@@ -27,6 +27,8 @@ class ActorConfig(StrictModel):
     """Network shapes; must match the learner's."""
     variant: str = "ours"
     """Policy variant: ours, OV, NT, NF, SL, NA or PB (paper S8); parameters of another variant are refused."""
+    checkpoint: Path | None = None
+    """Act with this learner checkpoint's policy from the start (deployment: use with mode eval)."""
     spool_path: Path = Path("data/cells/a/spool.sqlite")
     """SQLite spool of episodes not yet acknowledged by the learner."""
     mode: Mode = Mode.TRAIN

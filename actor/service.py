@@ -38,7 +38,7 @@ from shared.messages import (
     decode,
     encode,
 )
-from shared.policy import DualPolicy
+from shared.policy import DualPolicy, checkpoint_params
 from shared.viz import Recorder
 from shared.zenoh_session import open_session
 
@@ -87,6 +87,8 @@ class Actor:
         self.last_error: str | None = None
         self.rewards: deque[float] = deque(maxlen=100)
         self.policy = DualPolicy(cfg.sac, seed=cfg.seed, variant=cfg.variant)
+        if cfg.checkpoint is not None:
+            self.policy.load(checkpoint_params(cfg.checkpoint))
         self.rejected: Counter[str] = Counter()
         self.sender: EpisodeSender | None = None
         self.producer_done = threading.Event()

@@ -169,9 +169,7 @@ class Harness:
             self.params_seen.append((time.time(), p.version))
 
     def start(self, session: Any) -> None:
-        for name, cfg in self._configs().items():
-            (self.fleet.dir / f"{name}.json").write_text(json.dumps(cfg, indent=2))
-            self.fleet.spawn_one(name)
+        self.fleet.spawn(self._configs())
         self.fleet.session = session
 
     def wait_until(self, cond: Callable[[], bool], timeout: float, what: str) -> None:

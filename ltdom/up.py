@@ -178,10 +178,11 @@ class Fleet:
             }
         return out
 
-    def spawn(self) -> None:
+    def spawn(self, cfgs: dict[str, dict[str, Any]] | None = None) -> None:
+        """Write every config (``cfgs``, or the defaults) and the sim stacks file, then start each service."""
         from reward.sim_stacks import write_stacks_file
 
-        cfgs = self.configs()
+        cfgs = cfgs or self.configs()
         write_stacks_file(self.dir / "stacks.yaml", {c: cfgs[f"cell-{c}"].get("hardware") for c in self.ids})
         for name, cfg in cfgs.items():
             path = self.dir / f"{name}.json"

@@ -8,6 +8,7 @@ outer loop's encoders. Weights travel as safetensors keyed ``shared/<name>`` (th
 from __future__ import annotations
 
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -155,3 +156,35 @@ class DualPolicy:
             noise = None if deterministic else torch.randn(mean.shape, generator=self.generator)
             action = squashed_gaussian(mean, log_std, noise)
         return action.numpy().astype(np.float32).reshape(-1)
+
+
+def checkpoint_params(path: Path) -> PolicyParams:
+    """The actor weights of a learner checkpoint (a checkpoint directory, or one holding ``latest``).
+
+    This is how a trained policy is deployed without a learner: the actor loads these and acts in eval mode.
+    Raises ValueError when there is no readable checkpoint.
+    """
+    import json
+
+    d = path
+    if not (d / "meta.json").exists():
+        pointer = path / "latest"
+        if not pointer.exists():
+            raise ValueError(f"no checkpoint at {path}")
+        d = path / pointer.read_text().strip()
+    try:
+        meta = json.loads((d / "meta.json").read_text())
+        state = torch.load(d / "dual.pt", map_location="cpu", weights_only=True)
+    except (OSError, ValueError, RuntimeError) as exc:
+        raise ValueError(f"cannot read checkpoint {d}: {exc}") from None
+    cfg = SACConfig.model_validate(meta["sac"]) if "sac" in meta else SACConfig()
+    policies = build_policies(cfg, state["variant"])
+    for loop, p in policies.items():
+        p.load_state_dict(state["policies"][loop])
+    return PolicyParams.build(
+        int(meta.get("param_version", 0)),
+        actor_arrays(policies),
+        variant=wire_variant(state["variant"]),
+        updates=int(state["updates"]),
+        created_at=float(d.stat().st_mtime),
+    )

@@ -188,3 +188,21 @@ def test_bench_learning_json_has_the_figures(tmp_path: Path) -> None:
     assert doc["coarse_share"]["SL"] == {"printer_paper": 1.0, "winter_fabric": 1.0}
     assert doc["curves"]["ours"]["episodes"] == [4, 8, 12]
     assert result["final"] == doc["final"]
+
+
+def test_a_checkpoint_deploys_to_an_actor_without_a_learner(tmp_path: Path) -> None:
+    from shared.policy import DualPolicy, checkpoint_params
+
+    cfg = SACConfig(batch_size=8, learning_starts=2)
+    sac, _, _ = train_variant("NF", 2, 10, sac_cfg=cfg, objects=("book",))
+    sac.save(tmp_path, {"param_version": 7})
+    params = checkpoint_params(tmp_path)
+    assert params.variant == "msenc1-NF" and params.version == 7 and params.updates == sac.updates
+    actor = DualPolicy(cfg, variant="NF")
+    actor.load(params)
+    with SimCell(BOOK, 5, "d") as cell:
+        ep, _ = cell.trial(actor, Mode.EVAL)
+    for loop, obs in (("outer", ep.outer_obs), ("inner", ep.inner_obs)):
+        np.testing.assert_allclose(actor.act(loop, obs, deterministic=True), sac.act(loop, obs), atol=1e-6)
+    with pytest.raises(ValueError, match="no checkpoint"):
+        checkpoint_params(tmp_path / "missing")

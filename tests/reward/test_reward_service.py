@@ -250,11 +250,14 @@ def test_over_zenoh_malformed_queries_get_errors_and_the_service_stays_up(
     }
     try:
         with open_session(ZenohConfig(connect=[ep])) as s:
-            for _ in range(100):  # wait for the queryable
-                if list(s.liveliness().get(keys.alive("reward"), timeout=0.2)):
+            for _ in range(100):  # the first query also waits until the queryable is routed to
+                replies = list(s.get(keys.reward("a"), payload=cases["garbage"][1], timeout=1.0))
+                if replies:
                     break
+                stop.wait(0.1)
             for name, (key, payload) in cases.items():
-                replies = list(s.get(key, payload=payload, timeout=10.0))
+                if name != "garbage":
+                    replies = list(s.get(key, payload=payload, timeout=10.0))
                 assert len(replies) == 1 and replies[0].err is not None, name
                 assert b":" in replies[0].err.payload.to_bytes(), name  # "reason: detail"
             ok = list(s.get(keys.reward("a"), payload=encode(request(page_image("2"))), timeout=10.0))
