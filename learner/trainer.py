@@ -12,6 +12,9 @@ with three differences that change no result:
 - every transition is terminal, so the TD target is the reward itself and the next-state pass SB3 computes
   and multiplies by zero is skipped (the target critics are copied from the critics when exported);
 - the replay buffer is preallocated torch tensors, sampled with one index tensor.
+
+Storing an episode also folds its sensors into the encoders' running input statistics (``RunningNorm``), which
+travel with the weights to the actors.
 """
 
 from __future__ import annotations
@@ -43,7 +46,14 @@ from shared.networks import (
     policy_kwargs,
     wire_variant,
 )
-from shared.policy import LOG_STD_MAX, LOG_STD_MIN, PlaceholderEnv, action_spaces, build_policies
+from shared.policy import (
+    LOG_STD_MAX,
+    LOG_STD_MIN,
+    SINGLE_LOOP_OUTER,
+    PlaceholderEnv,
+    action_spaces,
+    build_policies,
+)
 from shared.policy import actor_arrays as _actor_arrays
 from shared.spaces import OBS_SHAPES
 
@@ -156,11 +166,17 @@ class DualSAC:
     def buffer_size(self) -> int:
         return self.buffer.size
 
-    def add(self, ep: Episode, reward: float) -> int:
-        """Add both transitions of a rewarded episode; returns their replay position (the same for both)."""
+    def add(self, ep: Episode, reward: float, update_stats: bool = True) -> int:
+        """Add both transitions of a rewarded episode; returns their replay position (the same for both).
+
+        ``update_stats`` folds the episode into the input statistics; pass False when refilling the buffer
+        after a restart from a checkpoint whose statistics already count these episodes.
+        """
         if not math.isfinite(reward):
             raise ValueError(f"reward must be finite, got {reward!r}")
         pos = self.buffer.add(ep, reward)
+        if not update_stats:
+            return pos
         sensed = {k: torch.from_numpy(getattr(ep.outer_obs, k))[None] for k in SENSORS}
         for ext in {id(self.actor_ext): self.actor_ext, id(self.critic_ext): self.critic_ext}.values():
             if ext.norm is not None:
@@ -293,6 +309,8 @@ class DualSAC:
 
     def act(self, loop: str, obs: Observation) -> np.ndarray:
         """Deterministic action of the learner's own copy (used to check restarts)."""
+        if loop not in self.policies:  # SL has no outer loop: it always answers the coarse (whole) range
+            return np.array([SINGLE_LOOP_OUTER], dtype=np.float32)
         actor = self.policies[loop].actor
         with torch.inference_mode():
             batch = {k: torch.from_numpy(v)[None] for k, v in obs.as_dict().items()}

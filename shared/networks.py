@@ -7,11 +7,12 @@ transformer encoder (8 heads, feed-forward 64, no positional embedding) mixes (v
 its tokens are mean-pooled (order-free, as the paper wants) and projected to the 64-d l_kappa the heads read.
 
 Interpretations where the paper is silent, kept in one place:
-- convolution padding 3 ("same"-like): 40 -> 20 -> 10 and 25 -> 13 -> 7 before pooling;
+- convolution padding 0 (torch's default): 40 -> 17 -> 6 and 25 -> 10 -> 2 before pooling;
 - cross-attention: the query is the index token, the keys and values are both fingertip tokens; with a single
   thumb token as key the softmax would be 1 and attention a fixed linear map, so both are offered;
 - the 64-d transformer output: mean over tokens, then Linear(32, 64) + ReLU;
-- heads {64, 1} / {64, 4}: one hidden layer of 64 (``SACConfig.net_arch``), then SB3's output layers.
+- heads {64, 1} / {64, 4}: one hidden layer of 64 (``SACConfig.net_arch``), then SB3's output layers;
+- each sensor is standardised per channel with running statistics (``RunningNorm``) before its encoder.
 
 Every module here is a plain torch module inside an SB3 ``SACPolicy``; ``MultisensoryPolicy`` saves and loads
 with ``SAC.save``/``SAC.load`` like any SB3 policy.

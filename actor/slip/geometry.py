@@ -22,6 +22,14 @@ from actor.slip.network import STRIDE
 
 DIRECTIONS_DEG: tuple[float, ...] = tuple(float(-90 + 15 * k) for k in range(12))
 NET_W, NET_H = 640, 480
+ROTATION_CODE: tuple[float, ...] = tuple(1.0 - 0.5 * k / 11 for k in range(12))
+"""Value of the object's pixels in rotation k's input (1.0 at -90 down to 0.5 at 75; background stays 0).
+
+A mask alone cannot say which rotation it is: a disc looks the same in all 12, a square in those 90 degrees
+apart, a portrait book rotated by 90 like a landscape one, so the network could not prefer one world
+direction. Coding the rotation in the mask's value keeps the input 640x480x1 and the background 0 (so crops
+still equal the full frame) and lets a slip preference name a direction.
+"""
 
 
 def angle_diff_deg(a: float, b: float) -> float:

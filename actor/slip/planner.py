@@ -25,6 +25,7 @@ from actor.slip.geometry import (
     DIRECTIONS_DEG,
     NET_H,
     NET_W,
+    ROTATION_CODE,
     Warp,
     object_window,
     outline_points,
@@ -127,7 +128,9 @@ class SlipPlanner:
             return self._reference(mask, ws)
 
     def _run(self, x: np.ndarray) -> np.ndarray:
-        t = torch.from_numpy(x[:, None]).contiguous(memory_format=torch.channels_last)
+        """Probability maps of the 12 rotated masks (batch index = rotation), each coded with its rotation."""
+        coded = x * np.asarray(ROTATION_CODE, dtype=np.float32)[: len(x), None, None]
+        t = torch.from_numpy(coded[:, None]).contiguous(memory_format=torch.channels_last)
         return torch.sigmoid(self.net(t))[:, 0].numpy()
 
     def _reference(self, mask: np.ndarray, ws: list[Warp]) -> Affordance:

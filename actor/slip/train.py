@@ -25,7 +25,15 @@ import torch.nn.functional as F
 from pydantic import Field, field_validator
 
 from actor.slip.data import KINDS, Sample, augment, load_annotations, synthetic_scene
-from actor.slip.geometry import DIRECTIONS_DEG, Warp, angle_diff_deg, make_warp, nearest_rotation, warp_mask
+from actor.slip.geometry import (
+    DIRECTIONS_DEG,
+    ROTATION_CODE,
+    Warp,
+    angle_diff_deg,
+    make_warp,
+    nearest_rotation,
+    warp_mask,
+)
 from actor.slip.network import SlipNet, load_weights, save_weights
 from shared.config import StrictModel
 
@@ -174,7 +182,7 @@ def make_batch(
         x, y = training_pair(
             ts.mask(int(i)), tuple(ts.uv[i]), d, k, cfg.crop, rng, cfg.sigma_px, cfg.sigma_deg
         )
-        xs.append(x)
+        xs.append(x * ROTATION_CODE[k])
         ys.append(y)
     x_t = torch.from_numpy(np.stack(xs)[:, None]).contiguous(memory_format=torch.channels_last)
     return x_t, torch.from_numpy(np.stack(ys)[:, None])

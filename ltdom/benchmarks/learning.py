@@ -661,6 +661,9 @@ def run(
             "torch_threads": torch.get_num_threads(),
         },
     }
+    if opts.trials > 0:
+        rnd = evaluate(UniformPolicy(0), scenarios, opts.trials, seed=0)
+        head["random"] = {k: v["success"] for k, v in rnd.items()}
     result: dict[str, Any] = {}
 
     def write(complete: bool) -> None:

@@ -6,7 +6,6 @@ Heavy modules (torch, SB3, matplotlib, the sim) are imported inside the commands
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -156,8 +155,9 @@ def bench_learning(
     scenario: Annotated[
         Path | None, typer.Option(help="YAML scenario file; default: the paper's grid.")
     ] = None,
-    as_json: Annotated[bool, typer.Option("--json", help="Print the result JSON when done.")] = False,
-    out: Annotated[Path | None, typer.Option(help="Write the JSON here (rewritten after every run).")] = None,
+    out: Annotated[
+        Path | None, typer.Option("--json", "--out", help="Write the JSON here (rewritten after every run).")
+    ] = None,
     plots: Annotated[
         Path | None, typer.Option(help="Write the heatmap and training-curve PNGs here.")
     ] = None,
@@ -167,7 +167,9 @@ def bench_learning(
     resume: Annotated[
         bool, typer.Option(help="Keep the runs already in --out and do only the missing ones.")
     ] = False,
-    jobs: Annotated[int, typer.Option(min=1, help="Runs in parallel, one process (one torch thread) each.")] = 1,
+    jobs: Annotated[
+        int, typer.Option(min=1, help="Runs in parallel, one process (one torch thread) each.")
+    ] = 1,
 ) -> None:
     """Train each variant from scratch in simulation (two cells, one learner) and evaluate it."""
     import torch
@@ -203,12 +205,9 @@ def bench_learning(
                 result["at_600"], plots / "heatmap_at.png", f"success % after {at} episodes ({n} seeds)"
             )
         plot_curves(result["curves"], plots / "training_curves.png", "training success, both cells")
-    if as_json:
-        print(json.dumps({k: v for k, v in result.items() if k != "runs"}, indent=1))
-    elif not sys.stdout.isatty() or out is None:
-        from ltdom.benchmarks.learning import table
+    from ltdom.benchmarks.learning import table
 
-        print(table(result["final"]))
+    print(table(result["final"]))
 
 
 def bench_learner(

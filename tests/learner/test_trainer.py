@@ -52,8 +52,10 @@ def test_checkpoint_resumes_training_exactly(tmp_path: Path) -> None:
     sac2, meta = loaded
     assert meta["param_version"] == 3 and meta["variant"] == "ours" and sac2.updates == 6
     np.testing.assert_allclose(sac2.act("inner", probe), before, rtol=0, atol=1e-6)
+    assert float(sac2.actor_ext.norm.count) == 12  # input statistics come back with the weights
     for i in range(12):  # the replay buffer is rebuilt from the store, in the same order
-        sac2.add(make_episode(seq=i, seed=i, reward=float(i % 2)), float(i % 2))
+        sac2.add(make_episode(seq=i, seed=i, reward=float(i % 2)), float(i % 2), update_stats=False)
+    assert float(sac2.actor_ext.norm.count) == 12
     a, b = sac.train(3), sac2.train(3)
     for k in a:
         assert a[k] == pytest.approx(b[k], rel=1e-5, abs=1e-6), k

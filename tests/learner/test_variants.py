@@ -187,6 +187,7 @@ def test_bench_learning_json_has_the_figures(tmp_path: Path) -> None:
     assert all(0.0 <= x <= 1.0 for v in doc["final"].values() for x in v.values())
     assert doc["coarse_share"]["SL"] == {"printer_paper": 1.0, "winter_fabric": 1.0}
     assert doc["curves"]["ours"]["episodes"] == [4, 8, 12]
+    assert set(doc["random"]) == {"book", "winter_fabric"}
     assert result["final"] == doc["final"]
 
 

@@ -42,10 +42,20 @@ def _setup(tmp: Path, reader: IdentityReader) -> tuple[Actor, RewardService, Cel
     svc = RewardService(RewardConfig(db_path=tmp / "reg.sqlite"), reader=reader)
     actor = Actor(ActorConfig(cell_id="a", spool_path=tmp / "spool.sqlite", hardware=hw))
 
-    def ask(episode_id: str, scene: SceneInfo, reported: int | None, image: np.ndarray,
-            purpose: str | None = None) -> RewardReply | None:
-        req = RewardRequest("a", episode_id, scene.stack_id, scene.material, scene.layer_index,
-                            scene.stack_layers, reported, image, purpose)
+    def ask(
+        episode_id: str, scene: SceneInfo, reported: int | None, image: np.ndarray, purpose: str | None = None
+    ) -> RewardReply | None:
+        req = RewardRequest(
+            "a",
+            episode_id,
+            scene.stack_id,
+            scene.material,
+            scene.layer_index,
+            scene.stack_layers,
+            reported,
+            image,
+            purpose,
+        )
         return decode(RewardReply, encode(svc.answer(decode(RewardRequest, encode(req)))))
 
     actor._ask_reward = ask  # what Actor._reward_fn installs with a Zenoh session
@@ -55,8 +65,9 @@ def _setup(tmp: Path, reader: IdentityReader) -> tuple[Actor, RewardService, Cel
 def _use_up(cell, svc: RewardService) -> None:  # type: ignore[no-untyped-def]
     world = cell.scene_source
     world.layer_index = 3  # the last page on top, as after three good grasps
-    rep = svc.answer(RewardRequest("a", str(uuid.uuid4()), world.stack_id, "book", 3, 4, 0,
-                                   cell.camera.capture().color))
+    rep = svc.answer(
+        RewardRequest("a", str(uuid.uuid4()), world.stack_id, "book", 3, 4, 0, cell.camera.capture().color)
+    )
     assert rep.reset and rep.identity == "4"
 
 
@@ -71,7 +82,9 @@ def test_reset_is_confirmed_by_reading_the_first_page(tmp_path: Path, reader: Id
     svc.registry.close()
 
 
-def test_a_jammed_recycler_pauses_the_cell(tmp_path: Path, reader: IdentityReader, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_jammed_recycler_pauses_the_cell(
+    tmp_path: Path, reader: IdentityReader, monkeypatch: pytest.MonkeyPatch
+) -> None:
     monkeypatch.setattr(actor_service, "RESET_CHECKS", 2)
     actor, svc, hw = _setup(tmp_path, reader)
     with build_cell(hw, "a") as cell:
