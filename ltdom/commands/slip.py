@@ -65,7 +65,6 @@ def train(
 
     from actor.slip.train import DEFAULT_ANNOTATIONS, TrainConfig
     from actor.slip.train import train as run_train
-    from shared.config import ConfigError
 
     try:
         cfg = TrainConfig(
@@ -81,7 +80,8 @@ def train(
             seed=seed,
         )
     except ValueError as exc:
-        raise ConfigError(" ".join(str(exc).split())) from None
+        Console(stderr=True).print(f"error: {' '.join(str(exc).split())[:400]}", markup=False)
+        raise typer.Exit(2) from None
     console = Console(stderr=True)
     with Progress(
         TextColumn("{task.description}"),
@@ -100,7 +100,12 @@ def train(
         def on_step(step: int, total: int, loss: float) -> None:
             progress.update(step_task, completed=step, total=total, info=f"loss {loss:.4f}")
 
-        summary = run_train(cfg, on_step=on_step, on_data=on_data)
+        try:
+            summary = run_train(cfg, on_step=on_step, on_data=on_data)
+        except (ValueError, FileNotFoundError) as exc:
+            progress.stop()
+            console.print(f"error: {' '.join(str(exc).split())[:400]}", markup=False)
+            raise typer.Exit(2) from None
     if install is not None:
         install.parent.mkdir(parents=True, exist_ok=True)
         shutil.copyfile(summary["weights"], install)

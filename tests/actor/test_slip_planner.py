@@ -140,3 +140,25 @@ def test_plan_slip_on_the_simulated_cell_uses_the_configured_network(
             and y0 - 0.002 <= slip.point_world[1] <= y1 + 0.002
         )
         assert slip.point_world[2] == pytest.approx(world.top_mm() / 1000.0, abs=0.004)
+
+
+class _EchoNet(torch.nn.Module):
+    """Logits = the input itself: shows what the planner feeds the network."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x * 10.0
+
+
+def test_each_rotation_reaches_the_network_with_its_code() -> None:
+    from actor.slip.geometry import ROTATION_CODE
+
+    assert len(set(ROTATION_CODE)) == 12 and min(ROTATION_CODE) >= 0.5 and max(ROTATION_CODE) == 1.0
+    rng = np.random.default_rng(4)
+    sc = render(random_spec("pancake", rng), rng, with_image=False)
+    planner = SlipPlanner(_EchoNet(), ClassicalSegmenter())  # type: ignore[arg-type]
+    for fast in (True, False):
+        aff = planner.affordance(sc.mask, fast=fast)
+        assert aff.rotation == int(np.argmax(ROTATION_CODE))  # the brightest code wins, on the object
+        assert aff.value == pytest.approx(
+            float(torch.sigmoid(torch.tensor(10.0 * max(ROTATION_CODE)))), rel=1e-4
+        )
