@@ -110,7 +110,7 @@ class Learner:
         )
         self.labels_applied = 0
         self.paused = False
-        self.owed_steps = 0  # gradient steps owed for episodes ingested while paused
+        self.owed_steps = 0  # gradient steps owed (3 per ingested episode, Table S2), paid one per loop turn
         self.last_checkpoint: dict[str, Any] | None = None
         self.commands: queue.Queue[Command] = queue.Queue()
         self.cells: dict[str, SeenCell] = {}
@@ -398,15 +398,16 @@ class Learner:
             try:
                 while not self.stop.is_set():
                     self._run_commands()
-                    batch = self._drain(episodes_q)
-                    new = self.ingest(batch)
-                    steps = self.cfg.sac.gradient_steps * new
-                    if self.paused:
-                        self.owed_steps += steps
-                    elif steps or self.owed_steps:
-                        owed = min(self.owed_steps, self.cfg.sac.gradient_steps * self.cfg.max_batch)
-                        self.owed_steps -= owed
-                        self._train(steps + owed)
+                    # acks never wait for training: ingest first, then at most one gradient step per turn
+                    owed = self.owed_steps > 0 and not self.paused
+                    new = self.ingest(self._drain(episodes_q, block=not owed))
+                    self.owed_steps += self.cfg.sac.gradient_steps * new
+                    if not self.paused and self.owed_steps:
+                        if self.sac.buffer_size < max(self.cfg.sac.learning_starts, 1):
+                            self.owed_steps = 0  # before learning_starts no gradient steps are owed
+                        else:
+                            self._train(1)
+                            self.owed_steps -= 1
                     if self.sac.updates - self.updates_at_publish >= self.cfg.publish_every_updates:
                         self.publish(session)
                     self.since_checkpoint += new
@@ -431,9 +432,10 @@ class Learner:
         self.rec.close()
         self.store.close()
 
-    def _drain(self, q: zenoh.Queryable[Any]) -> list[zenoh.Query]:
+    def _drain(self, q: zenoh.Queryable[Any], block: bool = True) -> list[zenoh.Query]:
+        """Take the queries waiting now; when idle (``block``), wait up to 50 ms for the first one."""
         batch: list[zenoh.Query] = []
-        deadline = time.time() + 0.05
+        deadline = time.time() + (0.05 if block else 0.0)
         while len(batch) < self.cfg.max_batch:
             item = q.try_recv()
             if item is None:

@@ -606,7 +606,8 @@ def run_one(opts: BenchOptions, variant: Variant, seed: int, log: Callable[[str]
     record["eval_s"] = time.perf_counter() - t
     if opts.checkpoint_dir is not None:
         d = opts.checkpoint_dir / f"{variant.value}-seed{seed}"
-        record["checkpoint"] = str(sac.save(d, {"episodes": opts.episodes, "seed": seed}))
+        meta = {"episodes": opts.episodes, "seed": seed, "curve": record["curve"]}
+        record["checkpoint"] = str(sac.save(d, meta))
     return record
 
 

@@ -56,7 +56,9 @@ def _print_results(console: Console, title: str, results: dict[str, dict[str, An
 
     t = Table(title=title)
     for col in ("scenario", "group", "success %", "95% CI", "0 layers %", "2+ layers %", "coarse %"):
-        t.add_column(col, justify="left" if col in ("scenario", "group") else "right")
+        t.add_column(
+            col, justify="left" if col in ("scenario", "group") else "right", no_wrap=col == "scenario"
+        )
     for name, r in results.items():
         lo, hi = r["wilson95"]
         t.add_row(
@@ -72,7 +74,10 @@ def _print_results(console: Console, title: str, results: dict[str, dict[str, An
 
 
 def eval_command(
-    checkpoint: Annotated[Path, typer.Option(help="Checkpoint directory, or a directory holding 'latest'.")],
+    checkpoint: Annotated[
+        list[Path],
+        typer.Option(help="Checkpoint directory, or one holding 'latest'; repeat to compare policies."),
+    ],
     scenario: Annotated[
         Path | None,
         typer.Option(help="YAML scenario file (materials, stacks, scenarios); default: the paper's."),
@@ -86,7 +91,7 @@ def eval_command(
         bool, typer.Option("--json", help="Print the results as JSON instead of a table.")
     ] = False,
 ) -> None:
-    """Success rate per scenario of a trained policy in simulation, with Wilson intervals and failure kinds."""
+    """Success rate per scenario of trained policies in simulation, with Wilson intervals and failure kinds."""
     import torch
 
     from ltdom.benchmarks.learning import (
@@ -95,6 +100,7 @@ def eval_command(
         load_scenarios,
         plot_curves,
         plot_heatmap,
+        table,
     )
     from shared.config import ConfigError
 
@@ -103,40 +109,45 @@ def eval_command(
         scenarios = load_scenarios(scenario) if scenario is not None else default_scenarios()[0]
     except ConfigError as exc:
         raise _fail(str(exc)) from None
-    policy, meta = _load_policy(checkpoint)
-    variant = meta["variant"]
-    results = evaluate(policy, scenarios, trials, seed)
-    coarse: dict[str, list[float]] = {}
-    for r in results.values():
-        for m, share in r["coarse_share_by_material"].items():
-            coarse.setdefault(m, []).append(share)
-    doc = {
-        "checkpoint": meta["checkpoint"],
-        "variant": variant,
-        "updates": meta.get("updates"),
-        "episodes": meta.get("episodes"),
-        "trials_per_scenario": trials,
-        "seed": seed,
-        "scenarios": results,
-        "coarse_share_by_material": {m: sum(v) / len(v) for m, v in coarse.items()},
-    }
+    loaded = [_load_policy(c) for c in checkpoint]
+    labels = [meta["variant"] for _, meta in loaded]
+    if len(set(labels)) < len(labels):  # same variant twice: tell them apart by directory
+        labels = [f"{meta['variant']} ({Path(meta['checkpoint']).parent.name})" for _, meta in loaded]
+    policies: list[dict[str, Any]] = []
+    for (policy, meta), label in zip(loaded, labels, strict=True):
+        results = evaluate(policy, scenarios, trials, seed)
+        coarse: dict[str, list[float]] = {}
+        for r in results.values():
+            for m, share in r["coarse_share_by_material"].items():
+                coarse.setdefault(m, []).append(share)
+        policies.append(
+            {
+                "label": label,
+                "checkpoint": meta["checkpoint"],
+                "variant": meta["variant"],
+                "updates": meta.get("updates"),
+                "episodes": meta.get("episodes"),
+                "scenarios": results,
+                "coarse_share_by_material": {m: sum(v) / len(v) for m, v in coarse.items()},
+                "curve": meta.get("curve"),
+            }
+        )
+    doc = {"trials_per_scenario": trials, "seed": seed, "policies": policies}
     out.mkdir(parents=True, exist_ok=True)
     (out / "eval.json").write_text(json.dumps(doc, indent=1))
-    success = {variant: {k: r["success"] for k, r in results.items()}}
-    from ltdom.benchmarks.learning import table
-
+    success = {p["label"]: {k: r["success"] for k, r in p["scenarios"].items()} for p in policies}
     (out / "eval.md").write_text(table(success) + "\n")
     plots = [
         str(plot_heatmap(success, out / "heatmap.png", f"success % in simulation, {trials} trials each"))
     ]
-    if isinstance(meta.get("curve"), dict):
-        plots.append(
-            str(plot_curves({variant: meta["curve"]}, out / "training_curve.png", "training success"))
-        )
+    curves = {p["label"]: p["curve"] for p in policies if isinstance(p["curve"], dict)}
+    if curves:
+        plots.append(str(plot_curves(curves, out / "training_curve.png", "training success")))
     if as_json:
         print(json.dumps(doc, indent=1))
     else:
-        _print_results(Console(), f"{variant} ({meta['checkpoint']})", results)
+        for p in policies:
+            _print_results(Console(), f"{p['label']} ({p['checkpoint']})", p["scenarios"])
         err.print(f"wrote {out / 'eval.json'}, {out / 'eval.md'}, " + ", ".join(plots))
 
 

@@ -259,9 +259,10 @@ def test_learner_pause_keeps_ingesting_and_checkpoint_on_demand(system: System) 
     updates = system.status()["learner"]["updates"]
     stored = system.status()["learner"]["episodes_stored"]
     send_synthetic(system, "b", 3, 100)  # acknowledged while paused: data is never refused
-    st = system.status()["learner"]
+    # the acks come before the learner books the steps they owe: wait for the bookkeeping, not the ack
+    st = wait_for(lambda: (s := system.status()["learner"])["owed_steps"] >= 3 and s, 10, "owed steps")
     assert st["paused"] is True and st["episodes_stored"] >= stored + 3
-    assert st["updates"] == updates and st["owed_steps"] >= 3
+    assert st["updates"] == updates
     r = system.http.post("/learner/resume", headers=auth())
     assert r.status_code == 200 and r.json()["paused"] is False
     wait_for(lambda: system.status()["learner"]["updates"] >= updates + 3, 30, "owed updates")

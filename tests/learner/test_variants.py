@@ -136,6 +136,8 @@ def test_eval_command_reports_a_checkpoint_on_a_lab_scenario(tmp_path: Path) -> 
     cfg = SACConfig(batch_size=8, learning_starts=2)
     sac, curve, _ = train_variant("NT", 1, 12, sac_cfg=cfg, objects=("book",))
     sac.save(tmp_path / "ckpt", {"episodes": 12, "curve": curve.binned(4)})
+    pb, _, _ = train_variant("PB", 1, 12, sac_cfg=cfg, objects=("book",))
+    pb.save(tmp_path / "pb", {"episodes": 12})
     (tmp_path / "lab.yaml").write_text(SCENARIO_FILE)
     out = tmp_path / "eval"
     res = CliRunner().invoke(
@@ -144,6 +146,8 @@ def test_eval_command_reports_a_checkpoint_on_a_lab_scenario(tmp_path: Path) -> 
             "eval",
             "--checkpoint",
             str(tmp_path / "ckpt"),
+            "--checkpoint",
+            str(tmp_path / "pb"),
             "--scenario",
             str(tmp_path / "lab.yaml"),
             "--trials",
@@ -155,15 +159,16 @@ def test_eval_command_reports_a_checkpoint_on_a_lab_scenario(tmp_path: Path) -> 
     )
     assert res.exit_code == 0, res.output
     doc = json.loads((out / "eval.json").read_text())
-    assert doc["variant"] == "NT" and doc["episodes"] == 12
-    r = doc["scenarios"]["cardstock_tilted"]
+    assert [p["variant"] for p in doc["policies"]] == ["NT", "PB"] and doc["policies"][0]["episodes"] == 12
+    r = doc["policies"][0]["scenarios"]["cardstock_tilted"]
     assert r["trials"] == 6 and r["success"] + r["fail_zero_layers"] + r[
         "fail_multi_layers"
     ] == pytest.approx(1.0)
     assert r["wilson95"][0] <= r["success"] <= r["wilson95"][1]
     for png in ("heatmap.png", "training_curve.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "| NT |" in (out / "eval.md").read_text()
+    md = (out / "eval.md").read_text()
+    assert "| NT |" in md and "| PB |" in md
     bad = CliRunner().invoke(app, ["eval", "--checkpoint", str(tmp_path / "none"), "--trials", "1"])
     assert bad.exit_code == 2 and "no checkpoint" in bad.output
 
