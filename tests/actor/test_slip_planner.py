@@ -92,10 +92,14 @@ def test_plan_places_the_point_on_the_object_in_the_world_frame(tiny_net: SlipNe
     assert depth_crop(sc.frame, slip.u, slip.v).shape == (1, 40, 40)
 
 
-def test_fast_path_equals_reference_when_the_crop_is_the_whole_frame(tiny_net: SlipNet) -> None:
+def test_fast_path_equals_reference_when_the_crop_is_the_whole_frame() -> None:
+    torch.manual_seed(3)  # a small random conv net: the crops' bookkeeping, not ResNet-18, is under test
+    net = torch.nn.Sequential(
+        torch.nn.Conv2d(1, 4, 5, padding=2), torch.nn.ReLU(), torch.nn.Conv2d(4, 1, 5, padding=2)
+    )
     rng = np.random.default_rng(2)
     sc = render(random_spec("pancake", rng), rng)
-    planner = SlipPlanner(tiny_net, ClassicalSegmenter(), SlipConfig(margin_px=2 * NET_W))
+    planner = SlipPlanner(net, ClassicalSegmenter(), SlipConfig(margin_px=2 * NET_W))  # type: ignore[arg-type]
     mask = planner.segmenter.segment(sc.frame)
     fast, ref = planner.affordance(mask, fast=True), planner.affordance(mask, fast=False)
     assert fast.rotation == ref.rotation and fast.net_uv == ref.net_uv
