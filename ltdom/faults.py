@@ -11,7 +11,8 @@ import signal
 import sqlite3
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -168,6 +169,23 @@ class Harness:
         with self.lock:
             self.params_seen.append((time.time(), p.version))
 
+    @contextmanager
+    def running(self) -> Iterator[Any]:
+        """The orchestrator's session (cells report to it), the fleet started, and stopped on the way out."""
+        with open_session(ZenohConfig(listen=[self.fleet.ep("up")])) as session:
+            subs = [
+                session.declare_subscriber(keys.CELL_STATUS_ALL, self.fleet.on_cell),
+                session.declare_subscriber(keys.LEARNER_STATUS, self.fleet.on_learner),
+                session.declare_subscriber(keys.PARAMS, self.on_params),
+            ]
+            self.start(session)
+            try:
+                yield session
+            finally:
+                self.stop()
+                for sub in subs:
+                    sub.undeclare()
+
     def start(self, session: Any) -> None:
         self.fleet.spawn(self._configs())
         self.fleet.session = session
@@ -264,29 +282,17 @@ def learner_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> Fau
     """kill -9 the learner at random moments, restart it each time."""
     row = FaultRow("kill -9 learner", 0)
     h = Harness(root / "learner-kills", cells)
-    zcfg = ZenohConfig(listen=[h.fleet.ep("up")])
-    with open_session(zcfg) as session:
-        subs = [
-            session.declare_subscriber(keys.CELL_STATUS_ALL, h.fleet.on_cell),
-            session.declare_subscriber(keys.LEARNER_STATUS, h.fleet.on_learner),
-            session.declare_subscriber(keys.PARAMS, h.on_params),
-        ]
-        h.start(session)
-        try:
-            h.wait_until(lambda: h.produced() >= 20, 120, "first episodes")
-            for _ in range(n):
-                time.sleep(rng.uniform(0.3, 2.0))
-                h.check_alive()
-                h.kill("learner")
-                row.injected += 1
-                time.sleep(rng.uniform(0.0, 0.5))
-                h.restart("learner")
-            h.settle()
+    with h.running():
+        h.wait_until(lambda: h.produced() >= 20, 120, "first episodes")
+        for _ in range(n):
+            time.sleep(rng.uniform(0.3, 2.0))
             h.check_alive()
-        finally:
-            h.stop()
-            for s_ in subs:
-                s_.undeclare()
+            h.kill("learner")
+            row.injected += 1
+            time.sleep(rng.uniform(0.0, 0.5))
+            h.restart("learner")
+        h.settle()
+        h.check_alive()
     verify(h.fleet.dir, h.fleet.ids, row)
     versions = [v for _, v in h.params_seen]
     if versions != sorted(versions):
@@ -300,27 +306,17 @@ def actor_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> Fault
     """kill -9 an actor in the middle of an episode, restart it each time."""
     row = FaultRow("kill -9 actor", 0)
     h = Harness(root / "actor-kills", cells, min_episode_s=0.3)
-    with open_session(ZenohConfig(listen=[h.fleet.ep("up")])) as session:
-        subs = [
-            session.declare_subscriber(keys.CELL_STATUS_ALL, h.fleet.on_cell),
-            session.declare_subscriber(keys.LEARNER_STATUS, h.fleet.on_learner),
-        ]
-        h.start(session)
-        try:
-            h.wait_until(lambda: h.produced() >= 10, 120, "first episodes")
-            for _ in range(n):
-                victim = f"cell-{rng.choice(h.fleet.ids)}"
-                time.sleep(rng.uniform(0.2, 1.0))
-                h.check_alive()
-                h.kill(victim)
-                row.injected += 1
-                h.restart(victim)
-            h.settle()
+    with h.running():
+        h.wait_until(lambda: h.produced() >= 10, 120, "first episodes")
+        for _ in range(n):
+            victim = f"cell-{rng.choice(h.fleet.ids)}"
+            time.sleep(rng.uniform(0.2, 1.0))
             h.check_alive()
-        finally:
-            h.stop()
-            for s_ in subs:
-                s_.undeclare()
+            h.kill(victim)
+            row.injected += 1
+            h.restart(victim)
+        h.settle()
+        h.check_alive()
     verify(h.fleet.dir, h.fleet.ids, row)
     row.crashed = len(h.unexpected_exits)
     return row
@@ -331,31 +327,21 @@ def partition(root: Path, seconds: float, cells: int = 2) -> FaultRow:
     row = FaultRow(f"learner unreachable {seconds:.0f} s", 0)
     h = Harness(root / "partition", cells, via_proxy=True)
     assert h.proxy is not None
-    with h.proxy, open_session(ZenohConfig(listen=[h.fleet.ep("up")])) as session:
-        subs = [
-            session.declare_subscriber(keys.CELL_STATUS_ALL, h.fleet.on_cell),
-            session.declare_subscriber(keys.LEARNER_STATUS, h.fleet.on_learner),
-        ]
-        h.start(session)
-        try:
-            h.wait_until(lambda: h.produced() >= 20, 120, "first episodes")
-            before = h.produced()
-            h.proxy.cut()
-            row.injected += 1
-            time.sleep(seconds)
-            during = h.produced() - before
-            with h.fleet.lock:
-                backlog = sum(c.spool_pending for c in h.fleet.cells.values())
-            row.notes.append(
-                f"{during} episodes produced while cut, {backlog} waiting in spools at the end of it"
-            )
-            h.proxy.restore()
-            h.settle(timeout=max(120.0, seconds * 4))
-            h.check_alive()
-        finally:
-            h.stop()
-            for s_ in subs:
-                s_.undeclare()
+    with h.proxy, h.running():
+        h.wait_until(lambda: h.produced() >= 20, 120, "first episodes")
+        before = h.produced()
+        h.proxy.cut()
+        row.injected += 1
+        time.sleep(seconds)
+        during = h.produced() - before
+        with h.fleet.lock:
+            backlog = sum(c.spool_pending for c in h.fleet.cells.values())
+        row.notes.append(
+            f"{during} episodes produced while cut, {backlog} waiting in spools at the end of it"
+        )
+        h.proxy.restore()
+        h.settle(timeout=max(120.0, seconds * 4))
+        h.check_alive()
     verify(h.fleet.dir, h.fleet.ids, row)
     row.crashed = len(h.unexpected_exits)
     return row
@@ -368,36 +354,26 @@ def fuzz(root: Path, per_key: int, rng: random.Random) -> dict[str, Any]:
 
     h = Harness(root / "fuzz", 2)
     result: dict[str, Any] = {}
-    with open_session(ZenohConfig(listen=[h.fleet.ep("up")])) as session:
-        subs = [
-            session.declare_subscriber(keys.CELL_STATUS_ALL, h.fleet.on_cell),
-            session.declare_subscriber(keys.LEARNER_STATUS, h.fleet.on_learner),
-        ]
-        h.start(session)
-        try:
-            h.wait_until(lambda: h.produced() >= 10, 120, "first episodes")
-            qcfg = ZenohConfig(connect=[h.fleet.ep("learner"), h.fleet.ep("reward")])
-            with open_session(qcfg) as q:
-                time.sleep(0.5)
-                result["episodes"] = fz.fuzz_episodes(q, per_key, rng)
-                result["replayed"] = fz.replayed(q, max(10, per_key // 100), rng)
-                result["huge"] = fz.huge(q)
-                result["reward"] = fz.fuzz_reward(q, per_key, rng)
-            result["puts"] = fz.fuzz_puts(session, per_key, rng)
-            time.sleep(2.0)
-            h.check_alive()
-            h.settle()
-            with h.fleet.lock:
-                ls = h.fleet.learner
-                cells = dict(h.fleet.cells)
-            result["rejected"] = {
-                "learner": dict(ls.rejected) if ls else {},
-                **{f"cell-{c}": dict(st.rejected) for c, st in cells.items()},
-            }
-        finally:
-            h.stop()
-            for s_ in subs:
-                s_.undeclare()
+    with h.running() as session:
+        h.wait_until(lambda: h.produced() >= 10, 120, "first episodes")
+        qcfg = ZenohConfig(connect=[h.fleet.ep("learner"), h.fleet.ep("reward")])
+        with open_session(qcfg) as q:
+            time.sleep(0.5)
+            result["episodes"] = fz.fuzz_episodes(q, per_key, rng)
+            result["replayed"] = fz.replayed(q, max(10, per_key // 100), rng)
+            result["huge"] = fz.huge(q)
+            result["reward"] = fz.fuzz_reward(q, per_key, rng)
+        result["puts"] = fz.fuzz_puts(session, per_key, rng)
+        time.sleep(2.0)
+        h.check_alive()
+        h.settle()
+        with h.fleet.lock:
+            ls = h.fleet.learner
+            cells = dict(h.fleet.cells)
+        result["rejected"] = {
+            "learner": dict(ls.rejected) if ls else {},
+            **{f"cell-{c}": dict(st.rejected) for c, st in cells.items()},
+        }
     result["crashed"] = h.unexpected_exits
     result["exit_codes"] = {n: p.returncode for n, p in h.fleet.procs.items()}
     db = sqlite3.connect(f"file:{h.fleet.dir / 'data' / 'learner' / 'episodes.sqlite'}?mode=ro", uri=True)
@@ -458,32 +434,22 @@ def soak(root: Path, seconds: float, cells: int = 4, warmup_frac: float = 0.3) -
     h = Harness(root / "soak", cells)
     samples: dict[str, list[tuple[float, int, int]]] = {}
     pending: list[tuple[float, int]] = []
-    with open_session(ZenohConfig(listen=[h.fleet.ep("up")])) as session:
-        subs = [
-            session.declare_subscriber(keys.CELL_STATUS_ALL, h.fleet.on_cell),
-            session.declare_subscriber(keys.LEARNER_STATUS, h.fleet.on_learner),
-        ]
-        h.start(session)
-        try:
-            h.wait_until(lambda: h.produced() >= 10, 120, "first episodes")
-            t0 = time.time()
-            while time.time() - t0 < seconds:
-                h.check_alive()
-                now = time.time() - t0
-                for name, p in h.fleet.procs.items():
-                    if p.poll() is None:
-                        rss, fds = _proc_stats(p.pid)
-                        samples.setdefault(name, []).append((now, rss, fds))
-                with h.fleet.lock:
-                    pending.append((now, sum(c.spool_pending for c in h.fleet.cells.values())))
-                time.sleep(max(1.0, seconds / 200))
-            produced_during = h.produced()
-            h.settle()
+    with h.running():
+        h.wait_until(lambda: h.produced() >= 10, 120, "first episodes")
+        t0 = time.time()
+        while time.time() - t0 < seconds:
             h.check_alive()
-        finally:
-            h.stop()
-            for s_ in subs:
-                s_.undeclare()
+            now = time.time() - t0
+            for name, p in h.fleet.procs.items():
+                if p.poll() is None:
+                    rss, fds = _proc_stats(p.pid)
+                    samples.setdefault(name, []).append((now, rss, fds))
+            with h.fleet.lock:
+                pending.append((now, sum(c.spool_pending for c in h.fleet.cells.values())))
+            time.sleep(max(1.0, seconds / 200))
+        produced_during = h.produced()
+        h.settle()
+        h.check_alive()
     row = verify(h.fleet.dir, h.fleet.ids, FaultRow(f"soak {cells} cells {seconds:.0f} s", 0))
     per_proc: dict[str, Any] = {}
     for name, rows in samples.items():
