@@ -221,7 +221,10 @@ def test_running_norm_matches_the_data_statistics_and_travels_with_the_weights()
     norm = RunningNorm({"vis": 1, "pro": 6})
     g = torch.Generator().manual_seed(1)
     chunks = [
-        {"vis": 3.0 + 2.0 * torch.randn(n, 1, 40, 40, generator=g), "pro": torch.randn(n, 6, generator=g) * 0.01}
+        {
+            "vis": 3.0 + 2.0 * torch.randn(n, 1, 40, 40, generator=g),
+            "pro": torch.randn(n, 6, generator=g) * 0.01,
+        }
         for n in (1, 4, 1, 7)
     ]
     identity = norm({"vis": chunks[0]["vis"], "pro": chunks[0]["pro"]})
