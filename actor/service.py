@@ -328,6 +328,10 @@ class Actor:
             reward_fn = self._reward_fn(session)
             try:
                 with build_cell(self.cfg.hardware, cid) as cell:
+                    # A previous process may have died with a finger inflated or the arm moving.
+                    errors = cell.safe_stop()
+                    if errors:
+                        raise RuntimeError(f"cannot make the cell safe at start-up: {errors[0]}")
                     self._loop(session, spool, cell, reward_fn)
             except Exception as exc:
                 self.state = CellState.ERROR

@@ -17,6 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from hardware.sim.plant import PlantState, read_journal, read_state
 from ltdom.up import Fleet, UpOptions, free_port, summarize
 from shared import keys
 from shared.codec import WireError
@@ -41,6 +42,8 @@ class FaultRow:
     duplicated: int = 0
     crashed: int = 0
     versions_monotonic: bool = True
+    safe_after_restart: int | None = None
+    restarts_checked: int | None = None
     notes: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
@@ -53,6 +56,8 @@ class FaultRow:
             "duplicated": self.duplicated,
             "crashed": self.crashed,
             "versions_monotonic": self.versions_monotonic,
+            "safe_after_restart": self.safe_after_restart,
+            "restarts_checked": self.restarts_checked,
             "notes": self.notes,
         }
 
@@ -132,7 +137,12 @@ class Harness:
     """A fleet that runs until told to stop, watched over Zenoh, with helpers to kill and restart services."""
 
     def __init__(
-        self, run_dir: Path, cells: int, via_proxy: bool = False, min_episode_s: float = 0.05
+        self,
+        run_dir: Path,
+        cells: int,
+        via_proxy: bool = False,
+        min_episode_s: float = 0.05,
+        plant: bool = False,
     ) -> None:
         self.opts = UpOptions(
             cells=cells, episodes=10**9, run_dir=run_dir, progress=False, min_episode_s=min_episode_s
@@ -143,6 +153,7 @@ class Harness:
         self.first_params_after: dict[int, PolicyParams] = {}
         self.unexpected_exits: list[str] = []
         self.lock = threading.Lock()
+        self.plant = plant
 
     def _configs(self) -> dict[str, dict[str, Any]]:
         cfgs = self.fleet.configs()
@@ -158,8 +169,14 @@ class Harness:
                 c["checkpoint_every_episodes"] = 20
             if name.startswith("cell-"):
                 c["recording"] = None
+                if self.plant:
+                    c["hardware"]["sim"]["plant_file"] = str(self.plant_file(name))
         cfgs["learner"]["recording"] = None
         return cfgs
+
+    def plant_file(self, name: str) -> Path:
+        """Where a cell's simulated valves and arm keep their state across its restarts."""
+        return self.fleet.dir / "data" / "cells" / name.removeprefix("cell-") / "plant.json"
 
     def on_params(self, sample: Any) -> None:
         try:
@@ -305,7 +322,8 @@ def learner_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> Fau
 def actor_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> FaultRow:
     """kill -9 an actor in the middle of an episode, restart it each time."""
     row = FaultRow("kill -9 actor", 0)
-    h = Harness(root / "actor-kills", cells, min_episode_s=0.3)
+    h = Harness(root / "actor-kills", cells, min_episode_s=0.3, plant=True)
+    left_unsafe = 0
     with h.running():
         h.wait_until(lambda: h.produced() >= 10, 120, "first episodes")
         for _ in range(n):
@@ -314,12 +332,54 @@ def actor_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> Fault
             h.check_alive()
             h.kill(victim)
             row.injected += 1
+            if not read_state(h.plant_file(victim)).safe:
+                left_unsafe += 1
             h.restart(victim)
         h.settle()
         h.check_alive()
     verify(h.fleet.dir, h.fleet.ids, row)
+    safety = plant_safety([h.plant_file(f"cell-{c}") for c in h.fleet.ids])
+    row.safe_after_restart = safety["starts_made_safe"]
+    row.restarts_checked = safety["starts"]
+    row.notes.append(
+        f"{left_unsafe} of {row.injected} kills left a finger inflated or the arm moving; "
+        f"{safety['starts_made_safe']} of {safety['starts']} actor starts deflated and stopped before acting"
+    )
+    if safety["starts_made_safe"] != safety["starts"]:
+        row.notes.append(f"unsafe starts: {safety['unsafe']}")
     row.crashed = len(h.unexpected_exits)
     return row
+
+
+def plant_safety(plant_files: list[Path]) -> dict[str, Any]:
+    """From each sim plant's journal: did every actor process have the fingers deflated and the arm stopped
+    before its first motion or inflation, and is the plant safe at the end of the run?"""
+    starts = safe = 0
+    unsafe: list[str] = []
+    for path in plant_files:
+        by_pid: dict[int, list[dict[str, Any]]] = {}
+        for ev in read_journal(path):
+            by_pid.setdefault(int(ev["pid"]), []).append(ev)  # type: ignore[call-overload]
+        for pid, events in by_pid.items():
+            if events[0]["event"] != "attach":
+                continue
+            starts += 1
+            prev = events[0]
+            ok = None
+            for ev in events[1:]:
+                if ev["event"] == "move" or ev["index"] or ev["thumb"]:
+                    ok = PlantState(bool(prev["index"]), bool(prev["thumb"]), bool(prev["arm_stopped"])).safe
+                    break
+                prev = ev
+            if ok is None:
+                ok = PlantState(bool(prev["index"]), bool(prev["thumb"]), bool(prev["arm_stopped"])).safe
+            if ok:
+                safe += 1
+            else:
+                unsafe.append(f"{path.parent.name}/pid {pid}")
+        if not read_state(path).safe:
+            unsafe.append(f"{path.parent.name}: unsafe at the end of the run")
+    return {"starts": starts, "starts_made_safe": safe, "unsafe": unsafe}
 
 
 def partition(root: Path, seconds: float, cells: int = 2) -> FaultRow:

@@ -41,6 +41,9 @@ def serve(name: str, cls: type[M], config: Path | None, main: Callable[[M, threa
     signal.signal(signal.SIGINT, _stop)
     try:
         main(cfg, stop)
+    except ConfigError as exc:
+        print(f"ltdom {name}: cannot start: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
     except Exception as exc:
         logging.getLogger("ltdom").debug("%s failed", name, exc_info=True)
         print(f"ltdom {name}: stopped: {type(exc).__name__}: {exc}", file=sys.stderr)

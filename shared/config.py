@@ -91,6 +91,8 @@ class ZenohConfig(StrictModel):
     """Certificate (PEM) this node presents on its tls/ listen endpoints."""
     tls_listen_key: Path | None = None
     """Private key (PEM) of tls_listen_cert."""
+    connect_timeout_s: float | None = Field(default=None, gt=0)
+    """Give up at start-up if no connect endpoint answers within this many seconds (None: keep retrying)."""
 
     @model_validator(mode="after")
     def _tls_and_auth(self) -> ZenohConfig:

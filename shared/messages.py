@@ -100,7 +100,10 @@ def _counts(value: Any, fieldname: str) -> dict[str, int]:
     """A small map of reason -> count, as heartbeats carry for rejected messages."""
     if not isinstance(value, Mapping) or len(value) > 64:
         raise WireError("bad_field", f"{fieldname}: expected a map of at most 64 reasons")
-    return {text(k, f"{fieldname} key", max_len=64): integer(v, f"{fieldname}.{k}", lo=0) for k, v in value.items()}
+    return {
+        text(k, f"{fieldname} key", max_len=64): integer(v, f"{fieldname}.{k}", lo=0)
+        for k, v in value.items()
+    }
 
 
 def _timestamp(value: Any, fieldname: str) -> float:

@@ -6,7 +6,7 @@ import json
 
 import zenoh
 
-from shared.config import ZenohConfig
+from shared.config import ConfigError, ZenohConfig
 
 _logging_ready = False
 
@@ -19,6 +19,9 @@ def build_zenoh_config(cfg: ZenohConfig) -> zenoh.Config:
     c.insert_json5("scouting/gossip/enabled", json.dumps(cfg.gossip_scouting))
     c.insert_json5("connect/endpoints", json.dumps(cfg.connect))
     c.insert_json5("listen/endpoints", json.dumps(cfg.listen if cfg.mode != "client" else []))
+    if cfg.connect_timeout_s is not None and cfg.connect:
+        c.insert_json5("connect/timeout_ms", json.dumps(round(cfg.connect_timeout_s * 1000)))
+        c.insert_json5("connect/exit_on_failure", "true")
     auth: dict[str, str] = {}
     if cfg.user is not None:
         auth.update(user=cfg.user, password=cfg.password or "")
@@ -42,4 +45,20 @@ def open_session(cfg: ZenohConfig) -> zenoh.Session:
     if not _logging_ready:
         zenoh.init_log_from_env_or("error")
         _logging_ready = True
-    return zenoh.open(build_zenoh_config(cfg.with_env()))
+    cfg = cfg.with_env()
+    try:
+        return zenoh.open(build_zenoh_config(cfg))
+    except zenoh.ZError as exc:
+        raise ConfigError(explain_open_error(cfg, str(exc))) from None
+
+
+def explain_open_error(cfg: ZenohConfig, text: str) -> str:
+    """Zenoh's open error as one line that names the config field and endpoint at fault."""
+    first = text.split(" at /", 1)[0].strip().splitlines()[0] if text.strip() else "unknown error"
+    if "Unable to connect" in first:
+        wait = f" within {cfg.connect_timeout_s:g} s" if cfg.connect_timeout_s else ""
+        return f"zenoh.connect: none of {', '.join(cfg.connect)} could be reached{wait} ({first})"
+    for ep in cfg.listen:
+        if ep in first or "listen" in first.lower() or "bind" in first.lower() or "in use" in first:
+            return f"zenoh.listen: cannot listen on {', '.join(cfg.listen)} ({first})"
+    return f"zenoh: cannot open a session ({first})"

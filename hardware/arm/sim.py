@@ -12,7 +12,7 @@ class SimArm:
     def __init__(self, cfg: ArmConfig, world: SimWorld) -> None:
         self.cfg = cfg
         self.world = world
-        world.set_pose(cfg.clip(cfg.home_pose()))
+        world.place(cfg.clip(cfg.home_pose()))
 
     def pose(self) -> Pose:
         return self.world.pose
@@ -26,7 +26,7 @@ class SimArm:
         return self.move_to(self.world.pose.moved(dx_mm, dz_mm, dtheta_deg))
 
     def stop(self) -> None:
-        self.world.arm_stopped = True
+        self.world.stop_arm()
 
     def home(self) -> Pose:
         return self.move_to(self.cfg.home_pose())

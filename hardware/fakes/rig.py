@@ -235,7 +235,7 @@ class FakeRig:
         self.world.set_pose(matrix_to_pose(tip))
 
     def _on_stop(self) -> None:
-        self.world.arm_stopped = True
+        self.world.stop_arm()
 
     def _on_output(self, bank: str, output: int, level: bool) -> None:
         v = self._valves

@@ -13,6 +13,7 @@ import math
 import time
 import zlib
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 import numpy as np
@@ -25,6 +26,7 @@ from hardware.scene import SceneInfo
 from hardware.sim import physics as ph
 from hardware.sim.identity import layer_identity
 from hardware.sim.materials import MATERIALS, IdentityKind, Material
+from hardware.sim.plant import Plant, PlantState
 from hardware.sim.render import LayerLook, Renderer, View
 from hardware.sim.stacks import STACKS, Layers, StackSpec, draw_layers
 from shared.config import StrictModel
@@ -92,6 +94,8 @@ class SimConfig(StrictModel):
     """Probability that a tactile read finds the sensor stalled (raises StaleData)."""
     time_scale: float = Field(default=0.0, ge=0.0)
     """Real seconds slept per simulated second; 0 runs as fast as possible (tests, training), 1 is real time."""
+    plant_file: Path | None = None
+    """Keep the valves' and arm's state in this file, so it outlives the process as real hardware does."""
 
     @field_validator("material")
     @classmethod
@@ -127,6 +131,11 @@ class SimWorld:
         self.grasp_z = 0.0
         self.grasp_force_n = 0.0
         self.arm_stopped = False
+        self.plant: Plant | None = None
+        if cfg.plant_file is not None:
+            self.plant = Plant(cfg.plant_file)
+            st = self.plant.state
+            self.index_inflated, self.thumb_inflated, self.arm_stopped = st.index, st.thumb, st.arm_stopped
         self.ft_bias = np.zeros(6)
         self.corner_xy = np.array(cfg.corner_xy_m, dtype=np.float64)
         self.yaw_deg = cfg.stack_yaw_deg
@@ -342,7 +351,21 @@ class SimWorld:
         self.pose = pose
         self.arm_stopped = False
         self._contact_key = None
+        self._to_plant("move")
         self.advance(0.3 + d / 0.1)
+
+    def place(self, pose: Pose) -> None:
+        """Where the arm is when its driver starts: no motion, nothing commanded."""
+        self.pose = pose
+        self._contact_key = None
+
+    def stop_arm(self) -> None:
+        self.arm_stopped = True
+        self._to_plant("stop")
+
+    def _to_plant(self, event: str) -> None:
+        if self.plant is not None:
+            self.plant.set(event, PlantState(self.index_inflated, self.thumb_inflated, self.arm_stopped))
 
     def set_fingers(self, index: bool, thumb: bool, settle_s: float = 1.0) -> None:
         """Valve change; closing both fingers grasps, opening one afterwards releases what is held.
@@ -359,6 +382,7 @@ class SimWorld:
             self._new_episode()  # a grasp attempt always nudges the stack, so every trial differs
         self.index_inflated, self.thumb_inflated = index, thumb
         self._contact_key = None
+        self._to_plant("valves")
         if index and thumb and not was_both:
             self._grasp()
             self.advance(GRASP_CLOSE_S - settle_s)

@@ -40,7 +40,11 @@ def faults(
 def passed(result: dict[str, Any]) -> bool:
     rows = result["faults"]
     ok = all(
-        r["lost"] == 0 and r["duplicated"] == 0 and r["crashed"] == 0 and r["versions_monotonic"]
+        r["lost"] == 0
+        and r["duplicated"] == 0
+        and r["crashed"] == 0
+        and r["versions_monotonic"]
+        and r.get("safe_after_restart") == r.get("restarts_checked")
         for r in rows
     )
     fz = result.get("fuzz") or {}

@@ -361,3 +361,49 @@ def test_no_token_means_no_mutations_and_loopback_only(
         assert r.status_code == 401 and "no API token" in r.json()["detail"]
         assert client.get("/health").status_code == 200
     learner.store.close()
+
+
+def _schemathesis_probe(op: Any, mode: Any, token: bool, base: str, seen: dict[str, set[int]]) -> Any:
+    from hypothesis import HealthCheck, given, settings
+
+    @given(case=op.as_strategy(generation_mode=mode))
+    @settings(max_examples=15, deadline=None, database=None, suppress_health_check=list(HealthCheck))
+    def probe(case: Any) -> None:
+        headers = {k: v for k, v in (case.headers or {}).items() if k.lower() != "authorization"}
+        if token:
+            headers.update(auth())
+        case.headers = headers
+        r = case.call(base_url=base, timeout=30)
+        seen.setdefault(op.label, set()).add(r.status_code)
+        assert r.status_code < 500, (op.label, case.path_parameters, case.body, r.text[:300])
+        if not token and op.method.upper() != "GET":
+            assert not 200 <= r.status_code < 300, (op.label, r.status_code, "mutated without the token")
+
+    return probe
+
+
+def test_schemathesis_finds_no_server_errors(system: System) -> None:
+    """Schema-driven fuzzing of every operation in the OpenAPI document, against the real server: valid and
+    invalid requests, with and without the token; no 5xx, and no mutation succeeds without the token."""
+    import schemathesis
+    from hypothesis.errors import Unsatisfiable
+    from schemathesis.generation import GenerationMode
+
+    base = str(system.http.base_url).rstrip("/")
+    schema = schemathesis.openapi.from_url(f"{base}/openapi.json")
+    ops = [r.ok() for r in schema.get_all_operations()]
+    assert len(ops) >= 12, [op.label for op in ops]
+    seen: dict[str, set[int]] = {}
+    for op in ops:
+        for mode in (GenerationMode.POSITIVE, GenerationMode.NEGATIVE):
+            for token in (True, False):
+                try:
+                    _schemathesis_probe(op, mode, token, base, seen)()
+                except Unsatisfiable:
+                    assert mode is GenerationMode.NEGATIVE, op.label  # nothing to make invalid
+    assert any(200 in codes or 202 in codes for codes in seen.values())
+    assert all(401 in seen[op.label] for op in ops if op.method.upper() != "GET"), seen
+    # leave the shared system as the other tests expect it
+    for method, path, body in (("POST", "/learner/resume", None), ("PUT", "/mode", {"mode": "train"})):
+        assert system.http.request(method, path, json=body, headers=auth()).status_code in (200, 202)
+    system.http.post("/cells/a/resume", headers=auth())

@@ -29,6 +29,9 @@ def test_kills_and_partition_lose_nothing(tmp_path: Path) -> None:
     for row in rows:
         assert row["injected"] >= 1
         _clean(row)
+    kills = rows[1]
+    assert kills["restarts_checked"] >= 2 + kills["injected"], kills
+    assert kills["safe_after_restart"] == kills["restarts_checked"], kills
 
 
 def test_fuzz_keeps_every_service_up_and_stores_nothing_invalid(tmp_path: Path) -> None:

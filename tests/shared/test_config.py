@@ -130,9 +130,7 @@ def test_invalid_endpoint(tmp_path: Path, endpoint: str, field: str) -> None:
     assert msg.startswith(f"invalid ZenohConfig: {field}: ") and "must look like tcp/HOST:PORT" in msg
 
 
-@pytest.mark.parametrize(
-    "endpoint", ["tcp/127.0.0.1:7447", "udp/[::1]:7447", "quic/h:2", "ws/h:3"]
-)
+@pytest.mark.parametrize("endpoint", ["tcp/127.0.0.1:7447", "udp/[::1]:7447", "quic/h:2", "ws/h:3"])
 def test_valid_endpoints(endpoint: str) -> None:
     assert ZenohConfig(connect=[endpoint]).connect == [endpoint]
 

@@ -9,13 +9,12 @@ import time
 from pathlib import Path
 
 import pytest
-import zenoh
 from cryptography import x509
 from cryptography.hazmat.primitives import hashes, serialization
 from cryptography.hazmat.primitives.asymmetric import rsa
 from cryptography.x509.oid import NameOID
 
-from shared.config import ZenohConfig
+from shared.config import ConfigError, ZenohConfig
 from shared.zenoh_session import open_session
 
 
@@ -120,7 +119,7 @@ def test_client_with_wrong_credentials_is_refused(secured_router, user: str, pas
     cfg = ZenohConfig(
         mode="client", connect=[f"tls/localhost:{port}"], tls_root_ca=ca, user=user, password=password
     )
-    with pytest.raises(zenoh.ZError):
+    with pytest.raises(ConfigError, match=r"zenoh\.connect: none of tls/localhost"):
         open_session(cfg).close()
 
 
@@ -134,7 +133,7 @@ def test_client_without_the_ca_is_refused(secured_router, tmp_path: Path) -> Non
         user="cell-a",
         password="right-password",
     )
-    with pytest.raises(zenoh.ZError):
+    with pytest.raises(ConfigError, match=r"zenoh\.connect: none of tls/localhost"):
         open_session(cfg).close()
 
 

@@ -1,0 +1,79 @@
+"""The simulated cell's actuators as physical things that outlive the actor process.
+
+Real valves stay open and a real arm keeps its last command when the process driving them is killed; an
+in-memory sim would forget that, and a test of "the hand is deflated after a kill and restart" could not fail.
+With ``SimConfig.plant_file`` set, the world loads the valve and arm state from that file when it starts and
+writes it back (atomically) on every change, and appends each change to a journal beside it
+(``<plant_file>.journal``, one JSON object per line: time, pid, event, index, thumb, arm_stopped) so a fault
+harness can check what every process did first.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """Valves (inflated or not) and whether the arm is stopped."""
+
+    index: bool = False
+    thumb: bool = False
+    arm_stopped: bool = True
+
+    @property
+    def safe(self) -> bool:
+        """Fingers deflated and arm stopped."""
+        return not self.index and not self.thumb and self.arm_stopped
+
+
+class Plant:
+    """File-backed physical state of one simulated cell."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.journal = path.with_name(path.name + ".journal")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.state = read_state(path)
+        self._record("attach", self.state)
+
+    def set(self, event: str, state: PlantState) -> None:
+        """Record a change (nothing is written when the state is unchanged)."""
+        if state == self.state:
+            return
+        self.state = state
+        tmp = self.path.with_name(self.path.name + f".{os.getpid()}.tmp")
+        tmp.write_text(json.dumps(asdict(state)))
+        os.replace(tmp, self.path)
+        self._record(event, state)
+
+    def _record(self, event: str, state: PlantState) -> None:
+        line = {"t": time.time(), "pid": os.getpid(), "event": event, **asdict(state)}
+        with open(self.journal, "a") as f:
+            f.write(json.dumps(line) + "\n")
+
+
+def read_state(path: Path) -> PlantState:
+    """The state a plant file holds (a fresh plant: deflated and stopped)."""
+    if not path.exists():
+        return PlantState()
+    data = json.loads(path.read_text())
+    return PlantState(bool(data["index"]), bool(data["thumb"]), bool(data["arm_stopped"]))
+
+
+def read_journal(path: Path) -> list[dict[str, object]]:
+    """Every journal line of the plant at ``path``; a torn last line (a kill mid-write) is skipped."""
+    journal = path.with_name(path.name + ".journal")
+    out: list[dict[str, object]] = []
+    if not journal.exists():
+        return out
+    for line in journal.read_text().splitlines():
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return out

@@ -1,0 +1,72 @@
+"""The simulated plant keeps valve and arm state across processes, and the journal check can fail."""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+from hardware.factory import CellConfig, build_cell
+from hardware.sim.plant import PlantState, read_journal, read_state
+from hardware.sim.world import SimConfig
+from ltdom.faults import plant_safety
+
+
+def _cfg(path: Path) -> CellConfig:
+    return CellConfig(sim=SimConfig(plant_file=path))
+
+
+def test_state_outlives_the_cell_object(tmp_path: Path) -> None:
+    plant = tmp_path / "plant.json"
+    cell = build_cell(_cfg(plant), "a")
+    cell.hand.inflate("index")
+    cell.arm.move_relative(1.0, 0.0, 0.0)
+    assert read_state(plant) == PlantState(index=True, thumb=False, arm_stopped=False)
+    # no close(): the process "dies" with the finger inflated; a new cell finds it so
+    again = build_cell(_cfg(plant), "a")
+    assert again.hand.state().index_inflated and not read_state(plant).safe
+    again.safe_stop()
+    assert read_state(plant).safe
+    again.close()
+    events = [e["event"] for e in read_journal(plant)]
+    assert events[0] == "attach" and "valves" in events and "stop" in events
+
+
+def test_plant_safety_flags_a_start_that_acts_before_deflating(tmp_path: Path) -> None:
+    plant = tmp_path / "cell" / "plant.json"
+    cell = build_cell(_cfg(plant), "a")
+    cell.hand.inflate("both")
+    good = plant_safety([plant])
+    assert good["starts"] == 1 and good["starts_made_safe"] == 1  # it started safe, then acted
+    # a second process (another pid in the journal) that moves with the finger still inflated
+    lines = [
+        {
+            "t": 1.0,
+            "pid": os.getpid() + 1,
+            "event": "attach",
+            "index": True,
+            "thumb": True,
+            "arm_stopped": True,
+        },
+        {
+            "t": 2.0,
+            "pid": os.getpid() + 1,
+            "event": "move",
+            "index": True,
+            "thumb": True,
+            "arm_stopped": False,
+        },
+    ]
+    with open(plant.with_name("plant.json.journal"), "a") as f:
+        f.writelines(json.dumps(x) + "\n" for x in lines)
+    bad = plant_safety([plant])
+    assert bad["starts"] == 2 and bad["starts_made_safe"] == 1
+    assert any("pid" in u for u in bad["unsafe"]) and any("end of the run" in u for u in bad["unsafe"])
+    cell.close()
+    assert read_state(plant).safe
+
+
+def test_no_plant_file_writes_nothing(tmp_path: Path) -> None:
+    with build_cell(CellConfig(), "a") as cell:
+        cell.hand.inflate("both")
+    assert list(tmp_path.iterdir()) == []
