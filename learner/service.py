@@ -87,6 +87,7 @@ class Learner:
         self.store = EpisodeStore(cfg.data_dir / "episodes.sqlite")
         self.ckpt_dir = cfg.data_dir / "checkpoints"
         loaded = DualSAC.load(cfg.sac, self.ckpt_dir, cfg.variant)
+        self._fold_stats_on_rebuild = loaded is None
         if loaded is None:
             self.sac = DualSAC(cfg.sac, cfg.variant)
             log.info("no checkpoint: starting from fresh networks")
@@ -122,9 +123,9 @@ class Learner:
         bp = blueprint(cfg.known_cells) if cfg.known_cells else None
         self.rec = Recorder("learner", cfg.recording_id, cfg.recording, cfg.viewer_url, blueprint=bp)
 
-    def _add(self, ep: Episode, reward: float) -> int:
+    def _add(self, ep: Episode, reward: float, update_stats: bool = True) -> int:
         """Add to the replay buffer and remember where, forgetting whatever that slot held before."""
-        pos = self.sac.add(ep, reward)
+        pos = self.sac.add(ep, reward, update_stats=update_stats)
         old = self._at_position.pop(pos, None)
         if old is not None:
             self.positions.pop(old, None)
@@ -136,7 +137,9 @@ class Learner:
         n = 0
         for stored in self.store.recent(self.cfg.sac.buffer_size):
             if stored.reward is not None:
-                self._add(stored.episode, stored.reward)
+                # resume exactly from the checkpoint: its input statistics stay as saved (they miss at most
+                # the episodes of one checkpoint interval); only a fresh start folds the stored episodes in
+                self._add(stored.episode, stored.reward, update_stats=self._fold_stats_on_rebuild)
                 n += 1
         if n:
             log.info("replay buffer rebuilt from the store: %d episodes", n)
@@ -271,7 +274,9 @@ class Learner:
         )
 
     def checkpoint(self) -> dict[str, Any]:
-        path = self.sac.save(self.ckpt_dir, {"param_version": self.version})
+        path = self.sac.save(
+            self.ckpt_dir, {"param_version": self.version, "stored_rows": self.store.last_rowid()}
+        )
         self.since_checkpoint = 0
         self.last_checkpoint = {"path": str(path), "updates": self.sac.updates, "at": time.time()}
         return self.last_checkpoint

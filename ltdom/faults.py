@@ -17,6 +17,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from hardware.sim.plant import PlantState, read_journal, read_state
 from ltdom.up import Fleet, UpOptions, free_port, summarize
 from shared import keys
@@ -44,6 +46,7 @@ class FaultRow:
     versions_monotonic: bool = True
     safe_after_restart: int | None = None
     restarts_checked: int | None = None
+    resumed: dict[str, int] | None = None
     notes: list[str] = field(default_factory=list)
 
     def as_dict(self) -> dict[str, Any]:
@@ -58,6 +61,7 @@ class FaultRow:
             "versions_monotonic": self.versions_monotonic,
             "safe_after_restart": self.safe_after_restart,
             "restarts_checked": self.restarts_checked,
+            "resumed": self.resumed,
             "notes": self.notes,
         }
 
@@ -150,7 +154,8 @@ class Harness:
         self.fleet = Fleet(self.opts)
         self.proxy: TcpProxy | None = TcpProxy(self.fleet.ports["learner"]) if via_proxy else None
         self.params_seen: list[tuple[float, int]] = []
-        self.first_params_after: dict[int, PolicyParams] = {}
+        self.watch_first_params = False
+        self.first_params: PolicyParams | None = None
         self.unexpected_exits: list[str] = []
         self.lock = threading.Lock()
         self.plant = plant
@@ -185,6 +190,13 @@ class Harness:
             return
         with self.lock:
             self.params_seen.append((time.time(), p.version))
+            if self.watch_first_params and self.first_params is None:
+                self.first_params = p
+
+    def expect_first_params(self) -> None:
+        """Keep the next parameters published (by a learner about to start) for comparison."""
+        with self.lock:
+            self.watch_first_params, self.first_params = True, None
 
     @contextmanager
     def running(self) -> Iterator[Any]:
@@ -299,6 +311,7 @@ def learner_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> Fau
     """kill -9 the learner at random moments, restart it each time."""
     row = FaultRow("kill -9 learner", 0)
     h = Harness(root / "learner-kills", cells)
+    resumed = {"compared": 0, "identical": 0, "optimizer_restored": 0, "not_observed": 0, "no_checkpoint": 0}
     with h.running():
         h.wait_until(lambda: h.produced() >= 20, 120, "first episodes")
         for _ in range(n):
@@ -306,17 +319,64 @@ def learner_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> Fau
             h.check_alive()
             h.kill("learner")
             row.injected += 1
+            ckpt = checkpoint_on_disk(h.fleet.dir)
             time.sleep(rng.uniform(0.0, 0.5))
+            h.expect_first_params()
             h.restart("learner")
+            h.wait_until(lambda: h.first_params is not None, 120, "the restarted learner's parameters")
+            first = h.first_params
+            assert first is not None
+            if ckpt is None:
+                resumed["no_checkpoint"] += 1
+            elif first.updates != ckpt["updates"]:
+                resumed["not_observed"] += 1  # it trained before we saw its first publish
+            else:
+                resumed["compared"] += 1
+                got = first.arrays()
+                want = ckpt["arrays"]
+                if got.keys() == want.keys() and all(np.array_equal(got[k], want[k]) for k in want):
+                    resumed["identical"] += 1
+                if ckpt["optimizer_steps"] == ckpt["updates"] > 0:
+                    resumed["optimizer_restored"] += 1
         h.settle()
         h.check_alive()
     verify(h.fleet.dir, h.fleet.ids, row)
+    row.resumed = resumed
+    row.notes.append(
+        f"restarted learner's first parameters identical to the checkpoint it loaded: "
+        f"{resumed['identical']} of {resumed['compared']} compared ({resumed['not_observed']} trained before "
+        f"their first publish was seen, {resumed['no_checkpoint']} killed before any checkpoint); "
+        f"optimizer state with every step restored in {resumed['optimizer_restored']}"
+    )
     versions = [v for _, v in h.params_seen]
     if versions != sorted(versions):
         row.versions_monotonic = False
         row.notes.append("published parameter versions went down")
     row.crashed = len(h.unexpected_exits)
     return row
+
+
+def checkpoint_on_disk(run_dir: Path) -> dict[str, Any] | None:
+    """What a restarted learner will load: the actor weights, update count and optimizer step count of the
+    checkpoint ``latest`` names (read while the learner is dead, so it cannot change underneath)."""
+    from learner.config import LearnerConfig
+    from learner.trainer import DualSAC
+    from shared.config import load_config
+
+    cfg = load_config(LearnerConfig, run_dir / "learner.json")
+    loaded = DualSAC.load(cfg.sac, cfg.data_dir / "checkpoints", cfg.variant)
+    if loaded is None:
+        return None
+    sac, meta = loaded
+    steps = 0
+    for opt in (sac.actor_opt, sac.critic_opt):
+        for st in opt.state_dict()["state"].values():
+            steps = max(steps, int(float(st.get("step", 0))))
+    return {
+        "arrays": sac.actor_arrays(),
+        "updates": int(meta.get("updates", sac.updates)),
+        "optimizer_steps": steps,
+    }
 
 
 def actor_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> FaultRow:

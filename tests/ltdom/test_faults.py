@@ -29,6 +29,8 @@ def test_kills_and_partition_lose_nothing(tmp_path: Path) -> None:
     for row in rows:
         assert row["injected"] >= 1
         _clean(row)
+    lk = rows[0]["resumed"]
+    assert lk["identical"] == lk["compared"] and lk["optimizer_restored"] == lk["compared"], rows[0]
     kills = rows[1]
     assert kills["restarts_checked"] >= 2 + kills["injected"], kills
     assert kills["safe_after_restart"] == kills["restarts_checked"], kills
