@@ -22,13 +22,20 @@ from actor.slip.network import STRIDE
 
 DIRECTIONS_DEG: tuple[float, ...] = tuple(float(-90 + 15 * k) for k in range(12))
 NET_W, NET_H = 640, 480
-ROTATION_CODE: tuple[float, ...] = tuple(1.0 - 0.5 * k / 11 for k in range(12))
-"""Value of the object's pixels in rotation k's input (1.0 at -90 down to 0.5 at 75; background stays 0).
+ROTATION_CODE: tuple[float, ...] = tuple(1.0 - 0.75 * k / 11 for k in range(12))
+"""Scale of rotation k's input (1.0 at -90 down to 0.25 at 75): object pixels carry it, background stays 0.
 
 A mask alone cannot say which rotation it is: a disc looks the same in all 12, a square in those 90 degrees
 apart, a portrait book rotated by 90 like a landscape one, so the network could not prefer one world
 direction. Coding the rotation in the mask's value keeps the input 640x480x1 and the background 0 (so crops
 still equal the full frame) and lets a slip preference name a direction.
+"""
+OUT_OF_VIEW = -1.0
+"""Value of the canvas outside the camera frame (before the rotation code scales it).
+
+An object cut by the image border would otherwise end in an edge (or a corner) that looks like its own;
+marking what the camera did not see tells the network which edges are the frame's, and the frame's rotated
+border also shows the rotation.
 """
 
 
@@ -85,7 +92,8 @@ def warps(width: int, height: int) -> list[Warp]:
 
 
 def warp_mask(mask: np.ndarray, warp: Warp, window: tuple[int, int, int, int] | None = None) -> np.ndarray:
-    """The mask (H, W) in the network input, float32 in [0, 1]; ``window`` (x0, y0, w, h) crops it.
+    """The mask (H, W) in the network input, float32: 1 on the object, 0 on the background, OUT_OF_VIEW
+    outside the camera frame; ``window`` (x0, y0, w, h) crops it.
 
     Cropping here equals cropping the full 640x480 warp (the window shifts the transform), at the window's
     cost only.
@@ -94,7 +102,9 @@ def warp_mask(mask: np.ndarray, warp: Warp, window: tuple[int, int, int, int] | 
     m = warp.matrix.copy()
     m[:, 2] -= (x0, y0)
     src = mask.astype(np.float32)
-    return cv2.warpAffine(src, m, (w, h), flags=cv2.INTER_LINEAR, borderValue=0.0)
+    return cv2.warpAffine(
+        src, m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=OUT_OF_VIEW
+    )
 
 
 def object_window(mask_pts_net: np.ndarray, margin: int) -> tuple[int, int, int, int]:

@@ -93,6 +93,15 @@ class SlipNet(nn.Module):
         return F.interpolate(self.logits_stride8(x), size=(h, w), mode="bilinear", align_corners=False)
 
 
+def bf16_native() -> bool:
+    """Whether this CPU runs bfloat16 convolutions natively (AMX or AVX512-BF16), where they are several
+    times faster than float32; elsewhere bfloat16 would be emulated and slower."""
+    try:
+        return bool(torch.cpu._is_amx_tile_supported() or torch.cpu._is_avx512_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
 def save_weights(net: SlipNet, path: Path, meta: dict[str, str] | None = None) -> None:
     """Weights as float16 safetensors (about 22 MB for ResNet-18), written atomically."""
     from safetensors.torch import save_file

@@ -5,8 +5,9 @@ Two paths give the same answer (``ltdom bench slip`` measures how often they dif
 
 * reference: the 12 full 640x480 rotated masks in one batch, exactly as S6 describes;
 * fast (default): each rotated mask cropped to the object's bounding box plus a margin, on the backbone's
-  stride-32 grid so the crop's features are the full frame's, channels-last, run as one padded batch. The
-  pixels left out lie off the object, where the best pixel never is (it is taken over object pixels only).
+  stride-32 grid so the crop's features are the full frame's, channels-last, run as one padded batch, in
+  bfloat16 where the CPU has native support (AMX, AVX512-BF16). The pixels left out lie off the object,
+  where the best pixel never is (it is taken over object pixels only).
 
 The best pixel is searched on the object only (the warped mask >= 0.5): a slip must start on the object.
 """
@@ -33,7 +34,7 @@ from actor.slip.geometry import (
     warp_mask,
     warps,
 )
-from actor.slip.network import SlipNet, load_weights
+from actor.slip.network import SlipNet, bf16_native, load_weights
 from actor.slip.segment import SegmentationError, Segmenter, SegmenterConfig, make_segmenter
 from hardware.camera.base import RGBDFrame
 from shared.config import StrictModel
@@ -55,6 +56,8 @@ class SlipConfig(StrictModel):
     """How the object mask is found."""
     fast: bool = True
     """Crop each rotated mask to the object before the backbone (same answer, a fraction of the time)."""
+    bf16: bool = True
+    """Run the fast path in bfloat16 where the CPU does so natively (AMX, AVX512-BF16); float32 elsewhere."""
     margin_px: int = Field(32, ge=0)
     """Background kept around the object in each crop, network-input pixels."""
     depth_patch_px: int = Field(5, ge=1)
@@ -96,6 +99,7 @@ class SlipPlanner:
         self.segmenter = segmenter
         self._lock = threading.Lock()
         self._warps: dict[tuple[int, int], list[Warp]] = {}
+        self.bf16 = self.cfg.bf16 and bf16_native()  # the fast path runs in bfloat16
 
     @classmethod
     def from_config(cls, cfg: SlipConfig) -> SlipPlanner:
@@ -127,11 +131,13 @@ class SlipPlanner:
                 return self._fast(mask, ws)
             return self._reference(mask, ws)
 
-    def _run(self, x: np.ndarray) -> np.ndarray:
+    def _run(self, x: np.ndarray, bf16: bool = False) -> np.ndarray:
         """Probability maps of the 12 rotated masks (batch index = rotation), each coded with its rotation."""
         coded = x * np.asarray(ROTATION_CODE, dtype=np.float32)[: len(x), None, None]
         t = torch.from_numpy(coded[:, None]).contiguous(memory_format=torch.channels_last)
-        return torch.sigmoid(self.net(t))[:, 0].numpy()
+        with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+            logits = self.net(t)
+        return torch.sigmoid(logits.float())[:, 0].numpy()
 
     def _reference(self, mask: np.ndarray, ws: list[Warp]) -> Affordance:
         inputs = np.stack([warp_mask(mask, wp) for wp in ws])
@@ -152,7 +158,7 @@ class SlipPlanner:
             gy = min(y0, max(0, NET_H - bh))
             grown.append((gx, gy, bw, bh))
         inputs = np.stack([warp_mask(mask, wp, win) for wp, win in zip(ws, grown, strict=True)])
-        probs = self._run(inputs)
+        probs = self._run(inputs, bf16=self.bf16)
         scored = np.where(inputs >= 0.5, probs, -1.0)
         k, y, x = np.unravel_index(int(np.argmax(scored)), scored.shape)
         gx, gy, _, _ = grown[k]

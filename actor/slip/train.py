@@ -34,7 +34,7 @@ from actor.slip.geometry import (
     nearest_rotation,
     warp_mask,
 )
-from actor.slip.network import SlipNet, load_weights, save_weights
+from actor.slip.network import SlipNet, bf16_native, load_weights, save_weights
 from shared.config import StrictModel
 
 log = logging.getLogger(__name__)
@@ -52,7 +52,7 @@ class TrainConfig(StrictModel):
     """Share of the training images rendered fresh by the synthetic renderers (the rest: augmentations)."""
     synthetic_kinds: list[str] = Field(default_factory=lambda: list(KINDS))
     """Object kinds the synthetic renderers draw (with their default preference)."""
-    epochs: float = Field(6.0, gt=0.0)
+    epochs: float = Field(16.0, gt=0.0)
     """Passes over the training set (each image is seen at two rotations per pass)."""
     batch: int = Field(8, ge=1)
     """Batch size."""
@@ -78,6 +78,8 @@ class TrainConfig(StrictModel):
     """Steps between checkpoints."""
     threads: int = Field(2, ge=1)
     """CPU threads for torch."""
+    bf16: bool = True
+    """bfloat16 autocast for the network where the CPU does it natively (AMX: ~5x faster steps); loss in float32."""
 
     @field_validator("synthetic_kinds")
     @classmethod
@@ -201,6 +203,7 @@ def train(
 ) -> dict[str, Any]:
     """Train (or resume) and write ``out/slipnet.safetensors``; returns a summary."""
     torch.set_num_threads(cfg.threads)
+    use_bf16 = cfg.bf16 and bf16_native()
     out = cfg.out
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(cfg.model_dump_json(indent=1))
@@ -244,7 +247,9 @@ def train(
             if len(idx) < cfg.batch:
                 idx = np.concatenate([idx, order[: cfg.batch - len(idx)]])
             x, y = make_batch(ts, idx, cfg, rng)
-            loss = loss_fn(net.logits_stride8(x), y, cfg.positive_weight)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
+                logits = net.logits_stride8(x)
+            loss = loss_fn(logits.float(), y, cfg.positive_weight)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()

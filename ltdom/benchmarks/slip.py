@@ -1,5 +1,6 @@
-"""Slip module benchmark: the fast path (object crops, one channels-last batch) next to the full-frame
-reference (12 rotations at 640x480 in one batch), on the same held-out scenes in the same run.
+"""Slip module benchmark: the fast path (object crops, one channels-last batch, bfloat16 where the CPU has it
+natively) next to the full-frame float32 reference (12 rotations at 640x480 in one batch), on the same
+held-out scenes in the same run.
 
 Each timing covers what the actor waits for: segmentation of the RGB-D frame plus the 12 rotations, the best
 pixel, its depth and the hand-eye transform. ``agree_2px`` is the share of scenes whose two chosen slip points
@@ -67,6 +68,8 @@ def run(
         "agree_2px": round(float(np.mean(np.asarray(dist) <= 2.0)), 4),
         "max_point_difference_px": round(float(np.max(dist)), 2),
         "same_direction": round(float(np.mean(dir_same)), 4),
+        "fast_precision": "bfloat16" if planner.bf16 else "float32",
+        "reference_precision": "float32",
         "weights": str(cfg.weights),
         "torch": torch.__version__,
         "cpu": platform.processor() or platform.machine(),

@@ -72,6 +72,9 @@ def print_report(result: dict[str, Any], console: Console) -> None:
             *(str(r[k]) for k in ("injected", "produced", "stored", "lost", "duplicated", "crashed")),
         )
     console.print(t)
+    for r in result["faults"]:
+        for note in r.get("notes", []):
+            console.print(f"  {r['fault']}: {note}")
     fz = result.get("fuzz")
     if fz:
         ft = Table(title="fuzzer: rejections by reason")

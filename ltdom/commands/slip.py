@@ -46,7 +46,7 @@ def train(
     synthetic_kinds: Annotated[
         str, typer.Option(help="Comma-separated kinds the renderers draw (book,shirt,pancake,bag).")
     ] = "book,shirt,pancake,bag",
-    epochs: Annotated[float, typer.Option(min=0.01, help="Passes over the training set.")] = 6.0,
+    epochs: Annotated[float, typer.Option(min=0.01, help="Passes over the training set.")] = 16.0,
     minutes: Annotated[float, typer.Option(min=0.1, help="Training time budget for this invocation.")] = 28.0,
     init: Annotated[
         Path | None, typer.Option(help="Start from these weights (learn a new preference).")

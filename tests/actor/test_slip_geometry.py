@@ -9,6 +9,7 @@ from actor.slip.geometry import (
     DIRECTIONS_DEG,
     NET_H,
     NET_W,
+    OUT_OF_VIEW,
     angle_diff_deg,
     make_warp,
     nearest_rotation,
@@ -57,4 +58,17 @@ def test_cropped_warp_equals_the_crop_of_the_full_warp() -> None:
     full = warp_mask(mask, wp)
     crop = warp_mask(mask, wp, win)
     assert np.allclose(full[y0 : y0 + h, x0 : x0 + w], crop, atol=1e-5)
-    assert full.sum() == pytest.approx(crop.sum(), rel=1e-4)  # nothing of the object is cut off
+    obj_full, obj_crop = np.clip(full, 0, None).sum(), np.clip(crop, 0, None).sum()
+    assert obj_full == pytest.approx(obj_crop, rel=1e-4)  # nothing of the object is cut off
+
+
+def test_outside_the_camera_frame_is_marked() -> None:
+    mask = np.zeros((480, 640), bool)
+    mask[200:280, 300:340] = True
+    for d in (-90.0, -45.0, 0.0, 30.0):
+        wp = make_warp(d, 640, 480)
+        x = warp_mask(mask, wp)
+        centre = wp.to_net(np.array([[320.0, 100.0]]))[0].round().astype(int)  # in frame, off the object
+        assert x[centre[1], centre[0]] == 0.0
+        assert x[0, 0] == OUT_OF_VIEW and x[NET_H - 1, NET_W - 1] == OUT_OF_VIEW  # canvas corners
+        assert x.max() == pytest.approx(1.0)

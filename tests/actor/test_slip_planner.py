@@ -99,7 +99,7 @@ def test_fast_path_equals_reference_when_the_crop_is_the_whole_frame() -> None:
     )
     rng = np.random.default_rng(2)
     sc = render(random_spec("pancake", rng), rng)
-    planner = SlipPlanner(net, ClassicalSegmenter(), SlipConfig(margin_px=2 * NET_W))  # type: ignore[arg-type]
+    planner = SlipPlanner(net, ClassicalSegmenter(), SlipConfig(margin_px=2 * NET_W, bf16=False))  # type: ignore[arg-type]
     mask = planner.segmenter.segment(sc.frame)
     fast, ref = planner.affordance(mask, fast=True), planner.affordance(mask, fast=False)
     assert fast.rotation == ref.rotation and fast.net_uv == ref.net_uv
@@ -156,7 +156,7 @@ class _EchoNet(torch.nn.Module):
 def test_each_rotation_reaches_the_network_with_its_code() -> None:
     from actor.slip.geometry import ROTATION_CODE
 
-    assert len(set(ROTATION_CODE)) == 12 and min(ROTATION_CODE) >= 0.5 and max(ROTATION_CODE) == 1.0
+    assert len(set(ROTATION_CODE)) == 12 and min(ROTATION_CODE) >= 0.25 and max(ROTATION_CODE) == 1.0
     rng = np.random.default_rng(4)
     sc = render(random_spec("pancake", rng), rng, with_image=False)
     planner = SlipPlanner(_EchoNet(), ClassicalSegmenter())  # type: ignore[arg-type]
