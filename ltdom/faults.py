@@ -388,7 +388,14 @@ def actor_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> Fault
         h.wait_until(lambda: h.produced() >= 10, 120, "first episodes")
         for _ in range(n):
             victim = f"cell-{rng.choice(h.fleet.ids)}"
-            time.sleep(rng.uniform(0.2, 1.0))
+            # kill it in the middle of an episode: once this process has moved or inflated, a little later
+            plant, pid = h.plant_file(victim), h.fleet.procs[victim].pid
+            h.wait_until(
+                lambda plant=plant, pid=pid: acting(plant, pid),  # type: ignore[misc]
+                120,
+                f"{victim} to start an episode",
+            )
+            time.sleep(rng.uniform(0.0, 0.3))
             h.check_alive()
             h.kill(victim)
             row.injected += 1
@@ -409,6 +416,14 @@ def actor_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> Fault
         row.notes.append(f"unsafe starts: {safety['unsafe']}")
     row.crashed = len(h.unexpected_exits)
     return row
+
+
+def acting(plant_file: Path, pid: int) -> bool:
+    """Whether process ``pid`` has moved the simulated arm or inflated a finger yet."""
+    return any(
+        ev["pid"] == pid and (ev["event"] == "move" or ev["index"] or ev["thumb"])
+        for ev in read_journal(plant_file)
+    )
 
 
 def plant_safety(plant_files: list[Path]) -> dict[str, Any]:

@@ -2,10 +2,11 @@
 
 The training set is fixed up front: ``images`` masks, a share rendered fresh by the synthetic renderers and the
 rest augmentations (rotation, scaling, translation) of the annotated scenes. Each step takes a batch of
-(mask, rotation) pairs: half at the rotation nearest the annotated direction, half at a random one. The input
-is a ``crop`` x ``crop`` window of the rotated network input around the object (the network is fully
-convolutional; the fast inference path runs on such windows too), the target a Gaussian blob at the annotated
-point, scaled by how close the rotation is to the annotated direction. Training resumes from ``out/state.pt``.
+(mask, rotation) pairs: half at the rotation nearest the annotated direction, a quarter 90 degrees from it, a
+quarter at a random one. The input is a ``crop`` x ``crop`` window of the rotated network input around the
+object (the network is fully convolutional; the fast inference path runs on such windows too), the target a
+Gaussian blob at the annotated point, scaled by how close the rotation is to the annotated direction.
+Training resumes from ``out/state.pt``.
 """
 
 from __future__ import annotations
@@ -59,10 +60,12 @@ class TrainConfig(StrictModel):
     crop: int = Field(256, ge=64, multiple_of=32)
     """Side of the training window on the 640x480 network input, pixels."""
     lr: float = Field(1e-3, gt=0.0)
-    """Adam learning rate (S6: 0.001)."""
+    """Adam learning rate (S6: 0.001) at the start; it follows a cosine down to lr_final over the run."""
+    lr_final: float = Field(1e-5, ge=0.0)
+    """Learning rate at the last step (our addition to S6: with a constant rate the loss stalls early)."""
     sigma_px: float = Field(6.0, gt=0.0)
     """Std of the target blob on the network input, pixels (6 px ~ 6.7 mm on the object)."""
-    sigma_deg: float = Field(8.0, gt=0.0)
+    sigma_deg: float = Field(5.0, gt=0.0)
     """Std of the target's fall-off with the rotation's distance from the annotated direction."""
     positive_weight: float = Field(40.0, ge=0.0)
     """Extra BCE weight on target pixels (weight = 1 + positive_weight * target): positives are rare."""
@@ -174,13 +177,27 @@ def training_pair(
     return inp.astype(np.float32), target.astype(np.float32)
 
 
+def pick_rotation(direction: float, rng: np.random.Generator) -> int:
+    """Half the time the rotation nearest the annotated direction; a quarter a rotation 90 degrees away, the
+    one a rectangle looks the same in (only the rotation code tells them apart, so the network needs to see
+    it often); a quarter any rotation."""
+    best = nearest_rotation(direction)
+    r = rng.random()
+    if r < 0.5:
+        return best
+    if r < 0.75:
+        twins = [k for k in (best - 6, best + 6) if 0 <= k < len(DIRECTIONS_DEG)]
+        return twins[int(rng.integers(len(twins)))]
+    return int(rng.integers(len(DIRECTIONS_DEG)))
+
+
 def make_batch(
     ts: TrainSet, idx: np.ndarray, cfg: TrainConfig, rng: np.random.Generator
 ) -> tuple[torch.Tensor, torch.Tensor]:
     xs, ys = [], []
     for i in idx:
         d = float(ts.direction[i])
-        k = nearest_rotation(d) if rng.random() < 0.5 else int(rng.integers(len(DIRECTIONS_DEG)))
+        k = pick_rotation(d, rng)
         x, y = training_pair(
             ts.mask(int(i)), tuple(ts.uv[i]), d, k, cfg.crop, rng, cfg.sigma_px, cfg.sigma_deg
         )
@@ -246,6 +263,10 @@ def train(
             idx = order[pos : pos + cfg.batch]
             if len(idx) < cfg.batch:
                 idx = np.concatenate([idx, order[: cfg.batch - len(idx)]])
+            for group in opt.param_groups:
+                group["lr"] = cfg.lr_final + 0.5 * (cfg.lr - cfg.lr_final) * (
+                    1 + math.cos(math.pi * step / total)
+                )
             x, y = make_batch(ts, idx, cfg, rng)
             with torch.autocast("cpu", dtype=torch.bfloat16, enabled=use_bf16):
                 logits = net.logits_stride8(x)

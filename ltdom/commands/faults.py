@@ -59,6 +59,8 @@ def passed(result: dict[str, Any]) -> bool:
     soak = result.get("soak")
     if soak:
         ok = ok and soak["lost"] == 0 and soak["crashed"] == 0 and soak["max_rss_growth"] < 0.10
+        # descriptors flat, and ingest keeps up: no more waiting in the spools than the senders' windows
+        ok = ok and soak["fd_growth"] <= 8 and soak["spool_pending_second_half_max"] <= 8 * soak["cells"]
     return ok
 
 

@@ -43,3 +43,21 @@ def test_weighted_bce_prefers_the_target() -> None:
     bad = torch.full((1, 1, 4, 4), -5.0)
     assert loss_fn(good, target, 40.0) < loss_fn(bad, target, 40.0)
     assert np.isfinite(float(loss_fn(bad, target, 0.0)))
+
+
+def test_rotations_sampled_half_nearest_a_quarter_ninety_degrees_away() -> None:
+    from collections import Counter
+
+    from actor.slip.geometry import DIRECTIONS_DEG, nearest_rotation
+    from actor.slip.train import pick_rotation
+
+    rng = np.random.default_rng(0)
+    for direction in (0.0, -80.0, 70.0):
+        best = nearest_rotation(direction)
+        twins = {k for k in (best - 6, best + 6) if 0 <= k < len(DIRECTIONS_DEG)}
+        n = 4000
+        c = Counter(pick_rotation(direction, rng) for _ in range(n))
+        random_share = 0.25 / len(DIRECTIONS_DEG)
+        assert abs(c[best] / n - (0.5 + random_share)) < 0.03
+        assert abs(sum(c[k] for k in twins) / n - (0.25 + random_share * len(twins))) < 0.03
+        assert set(c) == set(range(len(DIRECTIONS_DEG)))  # every rotation still appears
