@@ -82,10 +82,15 @@ class ReplayStore:
 
     def __init__(self, capacity: int) -> None:
         self.capacity = capacity
-        self.sensors = {k: torch.empty((capacity, *OBS_SHAPES[k])) for k in SENSORS}
-        self.aux = {loop: torch.empty((capacity, 2)) for loop in ("outer", "inner")}
-        self.actions = {"outer": torch.empty((capacity, 1)), "inner": torch.empty((capacity, 4))}
-        self.rewards = torch.zeros(capacity)
+        # written out now (fill_, not lazily zeroed pages), so the buffer's whole memory is resident from the
+        # start and the learner does not appear to grow for weeks while the buffer fills
+        self.sensors = {k: torch.empty((capacity, *OBS_SHAPES[k])).fill_(0.0) for k in SENSORS}
+        self.aux = {loop: torch.empty((capacity, 2)).fill_(0.0) for loop in ("outer", "inner")}
+        self.actions = {
+            "outer": torch.empty((capacity, 1)).fill_(0.0),
+            "inner": torch.empty((capacity, 4)).fill_(0.0),
+        }
+        self.rewards = torch.empty(capacity).fill_(0.0)
         self.split = torch.zeros(capacity, dtype=torch.bool)
         self.inner_sensors: dict[int, dict[str, torch.Tensor]] = {}
         self.episode_ids: list[str] = [""] * capacity

@@ -58,7 +58,7 @@ class SlipConfig(StrictModel):
     """Crop each rotated mask to the object before the backbone (same answer, a fraction of the time)."""
     bf16: bool = True
     """Run the fast path in bfloat16 where the CPU does so natively (AMX, AVX512-BF16); float32 elsewhere."""
-    margin_px: int = Field(32, ge=0)
+    margin_px: int = Field(64, ge=0)
     """Background kept around the object in each crop, network-input pixels."""
     depth_patch_px: int = Field(5, ge=1)
     """Side of the patch whose median object depth gives the slip point's depth."""
