@@ -227,12 +227,16 @@ def test_every_mutation_needs_the_token(system: System) -> None:
 
 def test_pause_stops_a_cell_within_one_episode_and_resume_continues(system: System) -> None:
     wait_for(lambda: system.cell("a")["state"] == "running", 60, "cell a running")
-    done_before = system.cell("a")["episodes_done"]
+    # the actor's own counter (heartbeats lag by up to heartbeat_s, several short sim episodes)
+    done_before = system.actor.episodes_this_run
     r = system.http.post("/cells/a/pause", json={"reason": "fix the stack"}, headers=auth())
     assert r.status_code == 202 and r.json()["command"] == "pause" and r.json()["cell"] == "a"
     wait_for(lambda: system.cell("a")["state"] == "paused", 30, "cell a paused")
+    finished_while_pausing = system.actor.episodes_this_run - done_before
+    # the episode in flight when the command arrives may finish (and one that ended while the command was
+    # on its way over HTTP and Zenoh); no further one starts
+    assert finished_while_pausing <= 2, finished_while_pausing
     paused_at = system.cell("a")["episodes_done"]
-    assert paused_at - done_before <= 1, "the episode in flight may finish, no further one starts"
     time.sleep(2.5)  # longer than one episode of this cell
     assert system.cell("a")["episodes_done"] == paused_at and system.cell("a")["state"] == "paused"
 
