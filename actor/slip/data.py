@@ -15,7 +15,7 @@ kind       preference       slip point                                          
 book       upper_right      10 mm in from the fore-edge and from the top edge         +x (0)
 shirt      hem              12 mm in from the hem's right end                         -45 (out of it)
 shirt      collar           right end of the neckline, 8 mm out and 10 mm down        +45
-pancake    edge             10 mm in from the rightmost point of the rim              world +x
+pancake    edge             10 mm in from the rim, at any point of it                 outward (radial)
 bag        opening          12 mm in from the middle of the mouth (between handles)   +x
 =========  ===============  ========================================================  ==============
 
@@ -51,7 +51,10 @@ PREFERENCES = {
     "bag": ("opening",),
 }
 ROTATION_SYMMETRIC = {"pancake"}
-"""Kinds whose mask looks the same rotated: rotation augmentation would contradict their annotation."""
+"""Kinds whose mask looks the same rotated (discs): every rim point is the same "edge", so their label is
+equivariant: for any slip direction d, the point 10 mm in from the rim at angle d, slipping outwards. A disc
+annotation file holds one member of that family (direction 0); training and evaluation use the whole family,
+as the paper's rotation augmentation of its annotated pancakes does (a rotated disc label is still a label)."""
 ANNOTATION_FORMAT = "ltdom-slip-annotation-v1"
 CAMERA_HEIGHT_M = 0.40
 YAW_RANGE_DEG = 30.0
@@ -261,15 +264,22 @@ def outline_mm(spec: ObjectSpec) -> np.ndarray:
     raise ValueError(f"unknown object kind {spec.kind!r}")
 
 
-def annotate(spec: ObjectSpec, preference: str | None = None) -> tuple[np.ndarray, float]:
-    """Preference rule: the slip point in the world frame (x, y metres) and direction (degrees)."""
+def annotate(
+    spec: ObjectSpec, preference: str | None = None, direction_deg: float = 0.0
+) -> tuple[np.ndarray, float]:
+    """Preference rule: the slip point in the world frame (x, y metres) and direction (degrees).
+
+    ``direction_deg`` picks the member of a rotation-symmetric kind's label family (the rim point in that
+    direction); other kinds ignore it.
+    """
     pref = preference or DEFAULT_PREFERENCE[spec.kind]
     if pref not in PREFERENCES[spec.kind]:
         raise ValueError(f"no rule {pref!r} for {spec.kind}; known: {PREFERENCES[spec.kind]}")
     w, h = spec.size_mm
     if spec.kind == "pancake":
+        a = math.radians(direction_deg)
         centre = np.array(spec.centre_xy_m)
-        return centre + np.array([(w / 2 - 10.0) / 1000.0, 0.0]), 0.0
+        return centre + (w / 2 - 10.0) / 1000.0 * np.array([math.cos(a), math.sin(a)]), direction_deg
     if spec.kind == "book":
         p, d = np.array([w / 2 - 10.0, h / 2 - 10.0]), 0.0
     elif spec.kind == "bag":
@@ -512,6 +522,50 @@ def synthetic_scene(
     if kind == "book" and pref in (None, "upper_right") and rng.random() < sim_share:
         return sim_book_scene(rng, seed)
     return render(random_spec(kind, rng), rng, preference=pref, with_image=with_image)
+
+
+# ---------------------------------------------------------------- rotation-symmetric labels
+
+
+@dataclass(frozen=True)
+class DiscLabel:
+    """A disc's label family in the image: centre (u, v) and the radius of the annotated point, pixels."""
+
+    centre_uv: tuple[float, float]
+    radius_px: float
+    rim_px: float
+
+    def point(self, direction_deg: float) -> tuple[float, float]:
+        """The family's slip point for ``direction_deg`` (image v points down, directions counter-clockwise)."""
+        a = math.radians(direction_deg)
+        return self.centre_uv[0] + self.radius_px * math.cos(a), self.centre_uv[
+            1
+        ] - self.radius_px * math.sin(a)
+
+    def rim_in_view(self, direction_deg: float, width: int, height: int, margin: float = 4.0) -> bool:
+        """Whether the rim point in that direction was seen (an out-of-view rim has no label there)."""
+        a = math.radians(direction_deg)
+        u = self.centre_uv[0] + self.rim_px * math.cos(a)
+        v = self.centre_uv[1] - self.rim_px * math.sin(a)
+        return margin <= u < width - margin and margin <= v < height - margin
+
+
+def disc_label(mask: np.ndarray, annotation: Annotation) -> DiscLabel:
+    """The label family of a disc from its mask (circle fit to the outline, ignoring where the image border
+    cuts it) and its annotated point (whose distance from the centre fixes how far in from the rim)."""
+    h, w = mask.shape
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    if not contours:
+        raise ValueError("empty disc mask")
+    pts = max(contours, key=len).reshape(-1, 2).astype(np.float64)
+    inner = (pts[:, 0] > 1) & (pts[:, 0] < w - 2) & (pts[:, 1] > 1) & (pts[:, 1] < h - 2)
+    pts = pts[inner] if inner.sum() >= 8 else pts
+    # algebraic (Kasa) fit: u^2 + v^2 = 2 a u + 2 b v + c
+    a_mat = np.column_stack([2 * pts[:, 0], 2 * pts[:, 1], np.ones(len(pts))])
+    (cu, cv, c), *_ = np.linalg.lstsq(a_mat, (pts**2).sum(axis=1), rcond=None)
+    rim = math.sqrt(max(c + cu * cu + cv * cv, 1.0))
+    r = math.hypot(annotation.point_uv[0] - cu, annotation.point_uv[1] - cv)
+    return DiscLabel((float(cu), float(cv)), r, rim)
 
 
 # ---------------------------------------------------------------- augmentation

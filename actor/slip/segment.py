@@ -25,6 +25,9 @@ from shared.config import StrictModel
 
 log = logging.getLogger(__name__)
 
+GRABCUT_SEED = 0x5EED
+"""Seed of GrabCut's k-means initialisation, so that a frame always gives the same mask."""
+
 
 class SegmentationError(RuntimeError):
     """No object found in the frame."""
@@ -190,6 +193,9 @@ class ClassicalSegmenter:
         if not (gc == cv2.GC_FGD).any() or not (gc == cv2.GC_BGD).any():
             return by_depth | by_colour  # GrabCut needs both labels; the seed is all we know
         bgd, fgd = np.zeros((1, 65), np.float64), np.zeros((1, 65), np.float64)
+        # GrabCut seeds its colour models' k-means from OpenCV's (thread-local) global RNG, which every call
+        # advances: without a fixed seed the same frame gives a different mask on each call.
+        cv2.setRNGSeed(GRABCUT_SEED)
         cv2.grabCut(small, gc, None, bgd, fgd, self.cfg.grabcut_iters, cv2.GC_INIT_WITH_MASK)  # type: ignore[call-overload]
         fg = ((gc == cv2.GC_FGD) | (gc == cv2.GC_PR_FGD)).astype(np.uint8)
         return cv2.resize(fg, (w, h), interpolation=cv2.INTER_LINEAR) > 0

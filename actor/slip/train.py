@@ -3,7 +3,8 @@
 The training set is fixed up front: ``images`` masks, a share rendered fresh by the synthetic renderers and the
 rest augmentations (rotation, scaling, translation) of the annotated scenes. Each step takes a batch of
 (mask, rotation) pairs: half at the rotation nearest the annotated direction, a quarter 90 degrees from it, a
-quarter at a random one. The input is a ``crop`` x ``crop`` window of the rotated network input around the
+quarter at a random one; a disc (rotation-symmetric) at any rotation, with its label family's member for that
+rotation as the target (none where its rim was out of view). The input is a ``crop`` x ``crop`` window of the rotated network input around the
 object (the network is fully convolutional; the fast inference path runs on such windows too), the target a
 Gaussian blob at the annotated point, scaled by how close the rotation is to the annotated direction.
 Training resumes from ``out/state.pt``.
@@ -25,7 +26,16 @@ import torch
 import torch.nn.functional as F
 from pydantic import Field, field_validator
 
-from actor.slip.data import KINDS, Sample, augment, load_annotations, synthetic_scene
+from actor.slip.data import (
+    KINDS,
+    ROTATION_SYMMETRIC,
+    DiscLabel,
+    Sample,
+    augment,
+    disc_label,
+    load_annotations,
+    synthetic_scene,
+)
 from actor.slip.geometry import (
     DIRECTIONS_DEG,
     ROTATION_CODE,
@@ -102,6 +112,9 @@ class TrainSet:
     uv: np.ndarray  # (N, 2)
     direction: np.ndarray  # (N,)
     kinds: list[str]
+    disc: (
+        np.ndarray
+    )  # (N, 4): centre u, v, label radius, rim radius (px) of rotation-symmetric kinds, else NaN
 
     def mask(self, i: int) -> np.ndarray:
         return np.unpackbits(self.packed[i], axis=1, count=self.width).astype(bool)
@@ -109,15 +122,30 @@ class TrainSet:
     def __len__(self) -> int:
         return len(self.uv)
 
+    def disc_label(self, i: int) -> DiscLabel | None:
+        row = self.disc[i]
+        if not np.isfinite(row).all():
+            return None
+        return DiscLabel((float(row[0]), float(row[1])), float(row[2]), float(row[3]))
+
     def save(self, path: Path) -> None:
         np.savez_compressed(
-            path, packed=self.packed, width=self.width, uv=self.uv, direction=self.direction, kinds=self.kinds
+            path,
+            packed=self.packed,
+            width=self.width,
+            uv=self.uv,
+            direction=self.direction,
+            kinds=self.kinds,
+            disc=self.disc,
         )
 
     @classmethod
     def load(cls, path: Path) -> TrainSet:
         z = np.load(path, allow_pickle=False)
-        return cls(z["packed"], int(z["width"]), z["uv"], z["direction"], [str(k) for k in z["kinds"]])
+        if "disc" not in z:
+            raise ValueError(f"{path} was written by an older ltdom (no disc labels): use a new --out")
+        kinds = [str(k) for k in z["kinds"]]
+        return cls(z["packed"], int(z["width"]), z["uv"], z["direction"], kinds, z["disc"])
 
 
 def build_train_set(cfg: TrainConfig, progress: Callable[[int, int], None] | None = None) -> TrainSet:
@@ -139,7 +167,12 @@ def build_train_set(cfg: TrainConfig, progress: Callable[[int, int], None] | Non
     packed = np.stack([np.packbits(s.mask, axis=1) for s in samples])
     uv = np.array([s.annotation.point_uv for s in samples], dtype=np.float32)
     direction = np.array([s.annotation.direction_deg for s in samples], dtype=np.float32)
-    return TrainSet(packed, w, uv, direction, [s.annotation.kind for s in samples])
+    disc = np.full((len(samples), 4), np.nan, np.float32)
+    for i, s in enumerate(samples):
+        if s.annotation.kind in ROTATION_SYMMETRIC:
+            lab = disc_label(s.mask, s.annotation)
+            disc[i] = (*lab.centre_uv, lab.radius_px, lab.rim_px)
+    return TrainSet(packed, w, uv, direction, [s.annotation.kind for s in samples], disc)
 
 
 def training_pair(
@@ -151,8 +184,10 @@ def training_pair(
     rng: np.random.Generator,
     sigma_px: float,
     sigma_deg: float,
+    positive: bool = True,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(input, target) windows, each (crop, crop) float32, for one mask at one rotation."""
+    """(input, target) windows, each (crop, crop) float32, for one mask at one rotation; ``positive`` False
+    gives an all-zero target (no slip in this rotation)."""
     h, w = mask.shape
     wp: Warp = make_warp(DIRECTIONS_DEG[rotation], w, h)
     ys, xs = np.nonzero(mask[::4, ::4])
@@ -167,6 +202,7 @@ def training_pair(
     x0, y0 = origin
     inp = warp_mask(mask, wp, (x0, y0, crop, crop))
     gain = math.exp(-(angle_diff_deg(direction, DIRECTIONS_DEG[rotation]) ** 2) / (2 * sigma_deg**2))
+    gain *= float(positive)
     # the target lives on the stride-8 grid of the logits (cell centres at 8 i + 3.5); the final x8 bilinear
     # upsampling is linear, so fitting these logits fits the full-resolution map
     n = crop // 8
@@ -196,11 +232,17 @@ def make_batch(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     xs, ys = [], []
     for i in idx:
-        d = float(ts.direction[i])
-        k = pick_rotation(d, rng)
-        x, y = training_pair(
-            ts.mask(int(i)), tuple(ts.uv[i]), d, k, cfg.crop, rng, cfg.sigma_px, cfg.sigma_deg
-        )
+        mask = ts.mask(int(i))
+        disc = ts.disc_label(int(i))
+        if disc is None:
+            d, uv, positive = float(ts.direction[i]), tuple(ts.uv[i]), True
+            k = pick_rotation(d, rng)
+        else:  # every rotation has its member of the label family, unless the rim there was not seen
+            k = int(rng.integers(len(DIRECTIONS_DEG)))
+            d = DIRECTIONS_DEG[k]
+            uv = disc.point(d)
+            positive = disc.rim_in_view(d, mask.shape[1], mask.shape[0])
+        x, y = training_pair(mask, uv, d, k, cfg.crop, rng, cfg.sigma_px, cfg.sigma_deg, positive)
         xs.append(x * ROTATION_CODE[k])
         ys.append(y)
     x_t = torch.from_numpy(np.stack(xs)[:, None]).contiguous(memory_format=torch.channels_last)
@@ -351,8 +393,21 @@ def evaluate(
         try:
             slip = planner.plan(sc.frame, sc.hand_eye)
             pw = np.asarray(sc.annotation.point_world)
-            err_mm = float(np.linalg.norm(slip.point_world - pw) * 1000.0)
-            dir_err = angle_diff_deg(slip.direction_deg, sc.annotation.direction_deg)
+            if sc.annotation.kind in ROTATION_SYMMETRIC and sc.spec is not None:
+                # the label family's member in the chosen direction; the direction must point out of the
+                # disc at the chosen point
+                fixed_err = float(np.linalg.norm(slip.point_world - pw) * 1000.0)
+                member, _ = annotate(sc.spec, sc.annotation.preference, slip.direction_deg)
+                pw = np.array([member[0], member[1], pw[2]])
+                c = np.asarray(sc.spec.centre_xy_m)
+                outward = math.degrees(math.atan2(slip.point_world[1] - c[1], slip.point_world[0] - c[0]))
+                err_mm = float(np.linalg.norm(slip.point_world - pw) * 1000.0)
+                dir_err = angle_diff_deg(slip.direction_deg, outward)
+                extra: dict[str, Any] = {"err_mm_direction0": fixed_err}
+            else:
+                err_mm = float(np.linalg.norm(slip.point_world - pw) * 1000.0)
+                dir_err = angle_diff_deg(slip.direction_deg, sc.annotation.direction_deg)
+                extra = {}
             other = (compare or {}).get(sc.annotation.kind)
             if other is not None:
                 if sc.spec is None:
@@ -361,7 +416,8 @@ def evaluate(
                 old = np.array([old_w[0], old_w[1], sc.spec.top_mm / 1000.0])
                 d_old = float(np.linalg.norm(slip.point_world - old) * 1000.0)
                 moved = err_mm < d_old
-            rows.append({"kind": sc.annotation.kind, "err_mm": err_mm, "dir_err": dir_err, "moved": moved})
+            row = {"kind": sc.annotation.kind, "err_mm": err_mm, "dir_err": dir_err, "moved": moved}
+            rows.append({**row, **extra})
         except Exception as exc:  # a failed plan counts as a miss, with its reason
             rows.append({"kind": sc.annotation.kind, "err_mm": err_mm, "dir_err": dir_err, "error": str(exc)})
         if on_scene is not None:
@@ -381,6 +437,9 @@ def summarise(rows: list[dict[str, Any]]) -> dict[str, Any]:
             "point_error_mm_p90": float(np.percentile(errs, 90)),
             "failed": sum(1 for r in rs if "error" in r),
         }
+        fixed = [r["err_mm_direction0"] for r in rs if "err_mm_direction0" in r]
+        if fixed:  # rotation-symmetric kinds, scored against the direction-0 member only
+            out["point_within_10mm_of_direction0_member"] = float(np.mean(np.asarray(fixed) <= 10.0))
         moved = [r["moved"] for r in rs if r.get("moved") is not None]
         if moved:
             out["nearer_new_than_old"] = float(np.mean(moved))

@@ -12,16 +12,19 @@ import pytest
 from actor.slip.data import (
     KINDS,
     Annotation,
+    Camera,
     Sample,
     annotate,
     augment,
+    default_intrinsics,
+    disc_label,
     load_annotations,
     random_spec,
     render,
     save_scene,
 )
 from actor.slip.geometry import DIRECTIONS_DEG, angle_diff_deg, nearest_rotation
-from actor.slip.train import training_pair
+from actor.slip.train import TrainConfig, TrainSet, make_batch, training_pair
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -100,6 +103,60 @@ def test_augmentation_moves_mask_point_and_direction_together() -> None:
     pancake = render(random_spec("pancake", rng), rng, with_image=False)
     out = augment(Sample("p", pancake.mask, pancake.annotation), np.random.default_rng(0))
     assert out.annotation.direction_deg == 0.0  # a disc is never rotated: its label would contradict itself
+
+
+def test_a_disc_label_family_matches_the_rule_in_every_direction_even_when_the_view_cuts_the_disc() -> None:
+    cam, cut = Camera(default_intrinsics()), 0
+    for i in range(40):
+        rng = np.random.default_rng([3, i])
+        spec = random_spec("pancake", rng)
+        sc = render(spec, rng, with_image=False)
+        m = sc.mask
+        cut += bool(m[0].any() or m[-1].any() or m[:, 0].any() or m[:, -1].any())
+        family = disc_label(sc.mask, sc.annotation)
+        for d in DIRECTIONS_DEG:
+            p_w, direction = annotate(spec, None, d)
+            assert direction == d
+            uv = cam.project(p_w[None, :], spec.top_mm / 1000.0)[0]
+            assert np.hypot(*(np.asarray(family.point(d)) - uv)) < 1.5
+        # the direction-0 member is what the annotation file holds
+        assert np.hypot(*(np.asarray(family.point(0.0)) - sc.annotation.point_uv)) < 1.5
+    assert cut >= 5  # the fit ignores the image border where it cuts the disc
+
+
+def test_disc_batches_train_every_rotation_towards_its_member_and_none_where_the_rim_is_unseen() -> None:
+    rng = np.random.default_rng(1)
+    spec = random_spec("pancake", rng)
+    sc = render(replace(spec, centre_xy_m=(0.0, 0.0), size_mm=(150.0, 150.0)), rng, with_image=False)
+    lab = disc_label(sc.mask, sc.annotation)
+    packed = np.packbits(sc.mask, axis=1)[None]
+    row = np.array([[*lab.centre_uv, lab.radius_px, lab.rim_px]], np.float32)
+    ts = TrainSet(
+        packed, 640, np.array([sc.annotation.point_uv], np.float32), np.zeros(1, np.float32), ["pancake"], row
+    )
+    cfg = TrainConfig(crop=256)
+    peaks = []
+    for seed in range(24):
+        _, y = make_batch(ts, np.array([0]), cfg, np.random.default_rng(seed))
+        peaks.append(float(y.max()))
+    assert min(peaks) > 0.5  # whole disc in view: every rotation has a positive target
+    # a disc cut by the right border: rotations towards +u have no member in view
+    cut = render(replace(spec, centre_xy_m=(0.19, 0.0), size_mm=(150.0, 150.0)), rng, with_image=False)
+    assert cut.mask[:, -1].any()
+    lab = disc_label(cut.mask, cut.annotation)
+    assert not lab.rim_in_view(0.0, 640, 480) and lab.rim_in_view(-90.0, 640, 480)
+    _, y0 = training_pair(
+        cut.mask,
+        lab.point(0.0),
+        0.0,
+        DIRECTIONS_DEG.index(0.0),
+        256,
+        np.random.default_rng(0),
+        6.0,
+        5.0,
+        positive=False,
+    )
+    assert y0.max() == 0.0
 
 
 def test_training_target_peaks_at_the_annotation_only_near_its_direction() -> None:

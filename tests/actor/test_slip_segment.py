@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from actor.slip.data import KINDS, random_spec, render, sim_book_scene
+from actor.slip.data import KINDS, random_spec, render, sim_book_scene, synthetic_scene
 from actor.slip.segment import ClassicalSegmenter, SegmentationError, Segmenter, SegmenterConfig
 from hardware.camera.base import RGBDFrame
 
@@ -37,6 +37,17 @@ def test_classical_segmenter_on_the_simulated_cell_and_on_a_thin_layer() -> None
 
     thin = render(replace(spec, top_mm=0.3), rng)
     assert _iou(ClassicalSegmenter().segment(thin.frame), thin.mask) > 0.9
+
+
+def test_the_same_frame_always_gives_the_same_mask() -> None:
+    # GrabCut draws its k-means start from OpenCV's global RNG; unseeded, these frames' masks moved by up to
+    # 800 px between calls, and the slip bench's two paths then disagreed on masks, not on the network
+    seg = ClassicalSegmenter()
+    scenes = [synthetic_scene(np.random.default_rng([20_000, i]), 20_000 + i, KINDS) for i in (2, 9, 14)]
+    first = [seg.segment(sc.frame) for sc in scenes]
+    for _ in range(2):
+        for sc, mask in zip(scenes[::-1], first[::-1], strict=True):
+            assert np.array_equal(seg.segment(sc.frame), mask)
 
 
 def test_empty_table_is_no_object() -> None:

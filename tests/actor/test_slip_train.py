@@ -61,3 +61,35 @@ def test_rotations_sampled_half_nearest_a_quarter_ninety_degrees_away() -> None:
         assert abs(c[best] / n - (0.5 + random_share)) < 0.03
         assert abs(sum(c[k] for k in twins) / n - (0.25 + random_share * len(twins))) < 0.03
         assert set(c) == set(range(len(DIRECTIONS_DEG)))  # every rotation still appears
+
+
+class _RimPlanner:
+    """Answers each held-out pancake with a chosen rim point and direction, computed from the same scene."""
+
+    def __init__(self, seed: int, point_at: float, claim: float) -> None:
+        self.seed, self.i, self.point_at, self.claim = seed, 0, point_at, claim
+
+    def plan(self, frame: object, hand_eye: object) -> object:
+        from types import SimpleNamespace
+
+        from actor.slip.data import annotate, synthetic_scene
+
+        rng = np.random.default_rng([self.seed, self.i])
+        sc = synthetic_scene(rng, self.seed * 7 + self.i, ("pancake",), None, sim_share=0.5)
+        self.i += 1
+        assert sc.spec is not None
+        p, _ = annotate(sc.spec, None, self.point_at)
+        return SimpleNamespace(
+            point_world=np.array([p[0], p[1], sc.spec.top_mm / 1000.0]), direction_deg=self.claim
+        )
+
+
+def test_a_disc_is_scored_against_its_label_in_the_chosen_direction_and_must_slip_outwards() -> None:
+    from actor.slip.train import evaluate
+
+    right = evaluate(_RimPlanner(77, 30.0, 30.0), n=4, seed=77, kinds=("pancake",))
+    assert right["point_within_10mm"] == 1.0 and right["direction_within_15deg"] == 1.0
+    assert right["per_kind"]["pancake"]["point_within_10mm_of_direction0_member"] == 0.0
+    # the rim point at 30 degrees but a slip along 0: neither the point nor the direction is right
+    wrong = evaluate(_RimPlanner(77, 30.0, 0.0), n=4, seed=77, kinds=("pancake",))
+    assert wrong["point_within_10mm"] == 0.0 and wrong["direction_within_15deg"] == 0.0
