@@ -274,9 +274,7 @@ class Learner:
         )
 
     def checkpoint(self) -> dict[str, Any]:
-        path = self.sac.save(
-            self.ckpt_dir, {"param_version": self.version, "stored_rows": self.store.last_rowid()}
-        )
+        path = self.sac.save(self.ckpt_dir, {"param_version": self.version})
         self.since_checkpoint = 0
         self.last_checkpoint = {"path": str(path), "updates": self.sac.updates, "at": time.time()}
         return self.last_checkpoint

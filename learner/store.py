@@ -51,7 +51,6 @@ _ROW_COLUMNS = (
 class StoredEpisode:
     episode: Episode
     reward: float | None
-    rowid: int = 0
 
 
 @dataclass(frozen=True)
@@ -151,16 +150,12 @@ class EpisodeStore:
     def recent(self, limit: int) -> Iterator[StoredEpisode]:
         """The newest ``limit`` episodes in arrival order, for rebuilding the replay buffer."""
         rows = self._db.execute(
-            "SELECT payload, reward, rowid_ FROM "
+            "SELECT payload, reward FROM "
             "(SELECT rowid_, payload, reward FROM episodes ORDER BY rowid_ DESC LIMIT ?) ORDER BY rowid_ ASC",
             (limit,),
         )
-        for payload, reward, rowid in rows:
-            yield StoredEpisode(decode(Episode, payload), reward, int(rowid))
-
-    def last_rowid(self) -> int:
-        """Arrival number of the newest stored episode (0 when empty); rows are never renumbered."""
-        return int(self._db.execute("SELECT COALESCE(MAX(rowid_), 0) FROM episodes").fetchone()[0])
+        for payload, reward in rows:
+            yield StoredEpisode(decode(Episode, payload), reward)
 
     def get_meta(self, key: str, default: int = 0) -> int:
         row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()

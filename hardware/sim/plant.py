@@ -16,6 +16,8 @@ import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+from shared.config import ConfigError
+
 
 @dataclass(frozen=True)
 class PlantState:
@@ -58,11 +60,25 @@ class Plant:
 
 
 def read_state(path: Path) -> PlantState:
-    """The state a plant file holds (a fresh plant: deflated and stopped)."""
+    """The state a plant file holds (a fresh plant: deflated and stopped).
+
+    An unreadable file means the valves' state is unknown, so the sim refuses to start rather than guess
+    "deflated" (ConfigError, one line naming the field).
+    """
     if not path.exists():
         return PlantState()
-    data = json.loads(path.read_text())
-    return PlantState(bool(data["index"]), bool(data["thumb"]), bool(data["arm_stopped"]))
+    try:
+        data = json.loads(path.read_text())
+        values = [data[k] for k in ("index", "thumb", "arm_stopped")]
+        if not all(isinstance(v, bool) for v in values):
+            raise ValueError("index, thumb and arm_stopped must be true or false")
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
+        reason = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
+        raise ConfigError(
+            f"hardware.sim.plant_file: {path} holds no readable plant state ({reason}); "
+            "check the hand and arm, then delete the file to start deflated and stopped"
+        ) from None
+    return PlantState(*values)
 
 
 def read_journal(path: Path) -> list[dict[str, object]]:

@@ -6,10 +6,13 @@ import json
 import os
 from pathlib import Path
 
+import pytest
+
 from hardware.factory import CellConfig, build_cell
 from hardware.sim.plant import PlantState, read_journal, read_state
 from hardware.sim.world import SimConfig
 from ltdom.faults import plant_safety
+from shared.config import ConfigError
 
 
 def _cfg(path: Path) -> CellConfig:
@@ -70,3 +73,24 @@ def test_no_plant_file_writes_nothing(tmp_path: Path) -> None:
     with build_cell(CellConfig(), "a") as cell:
         cell.hand.inflate("both")
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "content",
+    [
+        '{"index": false, "thumb": fal',
+        "",
+        '{"index": false, "thumb": false}',
+        '{"index": 0, "thumb": 0, "arm_stopped": 1}',
+        "[1, 2, 3]",
+        b"\xff\xfe".decode("latin-1"),
+    ],
+    ids=["torn", "empty", "missing-key", "not-bool", "not-object", "binary"],
+)
+def test_an_unreadable_plant_file_refuses_to_start_in_one_line(tmp_path: Path, content: str) -> None:
+    plant = tmp_path / "plant.json"
+    plant.write_text(content, encoding="latin-1")
+    with pytest.raises(ConfigError, match=r"hardware\.sim\.plant_file") as err:
+        build_cell(_cfg(plant), "a")
+    assert "\n" not in str(err.value) and str(plant) in str(err.value)
+    assert plant.read_text(encoding="latin-1") == content  # the evidence is left for the lab to look at

@@ -40,8 +40,9 @@ def _closed_port() -> int:
         (["learner"], {"sac": {"batch_size": "many"}}, "sac.batch_size"),
         (["reward", "serve"], {"db_pth": "x.sqlite"}, "db_pth"),
         (["learner"], "{not json", "is not valid JSON"),
+        (["actor"], {"zenoh": {"connect_timeout_s": 0}}, "zenoh.connect_timeout_s"),
     ],
-    ids=["wrong-type", "missing-field", "nested-wrong-type", "unknown-field", "unparsable"],
+    ids=["wrong-type", "missing-field", "nested-wrong-type", "unknown-field", "unparsable", "zero-timeout"],
 )
 def test_invalid_config_is_one_line(
     tmp_path: Path, service: list[str], cfg: dict[str, object] | str, expect: str
@@ -72,3 +73,12 @@ def test_taken_listen_port_is_one_line_naming_it(tmp_path: Path) -> None:
         rc, lines = _run(tmp_path, ["learner"], cfg)
     assert rc != 0 and len(lines) == 1, lines
     assert "zenoh.listen" in lines[0] and ep in lines[0], lines
+
+
+def test_unreadable_sim_plant_file_is_one_line_naming_it(tmp_path: Path) -> None:
+    plant = tmp_path / "plant.json"
+    plant.write_text('{"index": true, "thu')
+    cfg = {"hardware": {"sim": {"plant_file": str(plant)}}, "spool_path": str(tmp_path / "spool.sqlite")}
+    rc, lines = _run(tmp_path, ["actor"], cfg)
+    assert rc == 2 and len(lines) == 1, lines
+    assert lines[0].startswith("ltdom actor: cannot start: hardware.sim.plant_file"), lines
