@@ -243,3 +243,72 @@ def bench_learner(
             f"ours {result['ours_updates_per_s']:.1f} updates/s, plain SB3 {result['sb3_updates_per_s']:.1f} "
             f"updates/s: {result['speedup']:.2f}x (single loop: {result['single_loop']['speedup']:.2f}x)"
         )
+
+
+def bench_sensors(
+    as_json: Annotated[bool, typer.Option("--json", help="Print the figures as JSON.")] = False,
+    out: Annotated[Path | None, typer.Option(help="Also write the JSON here.")] = None,
+    materials: Annotated[str, typer.Option(help="Comma-separated sim objects.")] = "book,winter_fabric",
+    trials: Annotated[
+        int, typer.Option(min=20, help="Sensed trials per object (the last quarter is held out).")
+    ] = 2000,
+    epochs: Annotated[int, typer.Option(min=1, help="Training passes of each probe.")] = 30,
+    variants: Annotated[str, typer.Option(help="Comma-separated variants to probe.")] = "OV,NT,NF,ours",
+    feedback: Annotated[
+        str,
+        typer.Option(
+            help="full: every action's success probability; bandit: one random action's 0/1 outcome."
+        ),
+    ] = "full",
+    seed: Annotated[int, typer.Option(help="Seed of the cells and the probes.")] = 0,
+    set_: Annotated[
+        list[str] | None,
+        typer.Option("--set", help="What-if material constant, material.field=value (repeatable)."),
+    ] = None,
+    checkpoint: Annotated[
+        list[Path] | None,
+        typer.Option(help="Also score a trained checkpoint's choices on the same trials (repeatable)."),
+    ] = None,
+) -> None:
+    """What each sense can add in the simulated cell: each variant's encoder fitted to the sim's action values.
+
+    A supervised probe, minutes instead of an RL run: if depth alone (OV) predicts the best action as well as
+    depth, touch and force (ours), no RL run can show the paper's sensor ablations in this sim.
+    """
+    from ltdom.benchmarks.sensors import parse_overrides, run
+    from shared.networks import parse_variant
+
+    try:
+        overrides = parse_overrides(set_ or [])
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc), param_hint="--set") from None
+
+    if feedback not in ("full", "bandit"):
+        raise typer.BadParameter("feedback must be full or bandit", param_hint="--feedback")
+    names = [parse_variant(v.strip()).value for v in variants.split(",") if v.strip()]
+    try:
+        result = run(
+            materials=[m.strip() for m in materials.split(",") if m.strip()],
+            trials=trials,
+            variants=names,
+            epochs=epochs,
+            seed=seed,
+            feedback=feedback,  # type: ignore[arg-type]
+            overrides=overrides,
+            checkpoints=checkpoint or [],
+        )
+    except ValueError as exc:  # an unknown object, material or field
+        raise typer.BadParameter(str(exc).splitlines()[0]) from None
+    text = json.dumps(result, indent=2)
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(text)
+    if as_json:
+        print(text)
+        return
+    rows = [("oracle", result["oracle"]), ("best fixed action", result["fixed_best"])]
+    rows += list(result["variants"].items())
+    rows += [(Path(k).name, r) for k, r in result.get("checkpoints", {}).items()]
+    for name, r in rows:
+        per = ", ".join(f"{m} {v:.3f}" for m, v in r["per_material"].items())
+        Console().print(f"{name:18s} {r['success']:.3f}  ({per})")

@@ -1,0 +1,343 @@
+"""How much each sense is worth in the simulated cell, measured in minutes instead of RL hours.
+
+Reinforcement learning tells whether touch and force help only after a 97-minute ``bench learning`` run, and
+then mixes "the sense carries information" with "the policy found it". This probe separates the first:
+
+1. run trials on simulated cells with the actor's exact sequence (SimTrialRunner: slip, sensing) and, from
+   the sim's hidden state, score every action of both grids (fine and coarse, 2 x 112) with the sim's own
+   success probability; the stack then moves on with the oracle's action, so the states are those a good
+   policy meets;
+2. train each variant's encoder (shared.networks.MultisensoryExtractor, the policy's own architecture and
+   input normalisation) by supervised regression on those success probabilities, one output per action;
+3. on held-out trials, act greedily on the prediction and report the true success probability of the chosen
+   action, next to the oracle (the hidden state's best), the best fixed action (no information) and the share
+   of coarse choices per material.
+
+The gap between ``OV`` (depth) and ``ours`` (depth, touch, force) is what touch and force can add in this
+sim: if it is near zero, no RL run can show the paper's sensor ablations, whatever the policy does.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import numpy as np
+import torch
+from torch import nn
+
+from hardware.sim import physics as ph
+from shared.spaces import COARSE, FINE, OBS_SHAPES, aux_outer
+
+SENSOR_KEYS = ("vis", "ind", "thu", "pro")
+Feedback = Literal["full", "bandit"]
+
+
+def _grid(grid: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    xs, zs, ts = np.meshgrid(grid.x_mm.values(), grid.z_mm.values(), grid.theta_deg.values(), indexing="ij")
+    return xs.ravel(), zs.ravel(), ts.ravel()
+
+
+GRIDS = (_grid(FINE), _grid(COARSE))
+N_FINE = len(GRIDS[0][0])
+N_ACTIONS = N_FINE + len(GRIDS[1][0])
+
+
+@dataclass
+class ProbeData:
+    """Observations (per sensor key), the success probability of every action, and the material per trial."""
+
+    obs: dict[str, np.ndarray]
+    p_one: np.ndarray  # (N, N_ACTIONS): fine actions first, then coarse
+    material: list[str]
+
+    def __len__(self) -> int:
+        return len(self.material)
+
+    def take(self, idx: np.ndarray) -> ProbeData:
+        return ProbeData(
+            {k: v[idx] for k, v in self.obs.items()}, self.p_one[idx], [self.material[i] for i in idx]
+        )
+
+    @staticmethod
+    def concat(parts: Sequence[ProbeData]) -> ProbeData:
+        return ProbeData(
+            {k: np.concatenate([p.obs[k] for p in parts]) for k in SENSOR_KEYS},
+            np.concatenate([p.p_one for p in parts]),
+            [m for p in parts for m in p.material],
+        )
+
+
+Overrides = Mapping[str, Mapping[str, float]]
+"""Material constants to change for a what-if run: {material: {field: value}} (hardware.sim.materials)."""
+
+
+@contextlib.contextmanager
+def material_overrides(overrides: Overrides | None) -> Iterator[None]:
+    """Swap the named material constants in for the duration (the sim reads them when it draws a stack)."""
+    from hardware.sim.materials import MATERIALS
+
+    saved = dict(MATERIALS)
+    try:
+        for name, fields in (overrides or {}).items():
+            if name not in MATERIALS:
+                raise ValueError(f"unknown material {name!r}; known: {', '.join(MATERIALS)}")
+            known = {f.name for f in dataclasses.fields(MATERIALS[name])}
+            bad = sorted(set(fields) - known)
+            if bad:
+                raise ValueError(f"material {name} has no field {bad[0]!r}")
+            MATERIALS[name] = dataclasses.replace(MATERIALS[name], **fields)  # type: ignore[arg-type]
+        yield
+    finally:
+        MATERIALS.clear()
+        MATERIALS.update(saved)
+
+
+def parse_overrides(items: Sequence[str]) -> dict[str, dict[str, float]]:
+    """``material.field=value`` strings -> overrides."""
+    out: dict[str, dict[str, float]] = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        name, dot, field = key.strip().partition(".")
+        if not sep or not dot or not name or not field:
+            raise ValueError(f"override {item!r} is not material.field=value")
+        try:
+            out.setdefault(name, {})[field] = float(value)
+        except ValueError:
+            raise ValueError(f"override {item!r}: {value!r} is not a number") from None
+    return out
+
+
+def collect(material: str, trials: int, seed: int, sim: dict[str, Any] | None = None) -> ProbeData:
+    """``trials`` sensed trials on one simulated cell, every action scored from the hidden state."""
+    from hardware.sim.trial import SimTrialRunner
+    from hardware.sim.world import SimConfig
+
+    obs: dict[str, list[np.ndarray]] = {k: [] for k in SENSOR_KEYS}
+    p_rows: list[np.ndarray] = []
+    with SimTrialRunner(SimConfig(material=material, seed=seed, **(sim or {}))) as runner:
+        w = runner.world
+        for _ in range(trials):
+            sensed, plan, _ = runner.observe()
+            pose = runner.slip_pose(plan)
+            st = w.top_state()
+            row = np.concatenate(
+                [ph.grasp_odds(st, w.grasp_geometry(pose, xs, zs, ts)).p_one for xs, zs, ts in GRIDS]
+            )
+            for k in SENSOR_KEYS:
+                obs[k].append(sensed[k])
+            p_rows.append(row.astype(np.float32))
+            best = int(np.argmax(row))
+            g = GRIDS[0] if best < N_FINE else GRIDS[1]
+            j = best if best < N_FINE else best - N_FINE
+            runner.grasp(float(g[0][j]), float(g[1][j]), float(g[2][j]))
+    return ProbeData({k: np.stack(v) for k, v in obs.items()}, np.stack(p_rows), [material] * trials)
+
+
+class Probe(nn.Module):
+    """A variant's encoder (the policy's) and a linear head predicting every action's success probability."""
+
+    def __init__(self, variant: str) -> None:
+        super().__init__()
+        import gymnasium as gym
+
+        from shared.networks import MultisensoryExtractor
+
+        space = gym.spaces.Dict(
+            {k: gym.spaces.Box(-np.inf, np.inf, shape, np.float32) for k, shape in OBS_SHAPES.items()}
+        )
+        self.encoder = MultisensoryExtractor(space, variant=variant)
+        self.head = nn.Linear(self.encoder.features_dim, N_ACTIONS)
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        return torch.sigmoid(self.head(self.encoder(obs)))
+
+
+def _tensors(d: ProbeData, idx: np.ndarray | None = None) -> dict[str, torch.Tensor]:
+    sel = slice(None) if idx is None else idx
+    out = {k: torch.from_numpy(np.ascontiguousarray(v[sel])) for k, v in d.obs.items()}
+    n = len(next(iter(out.values())))
+    out["aux"] = torch.from_numpy(np.tile(aux_outer(), (n, 1)))
+    return out
+
+
+def fit(
+    variant: str,
+    train: ProbeData,
+    epochs: int,
+    seed: int,
+    feedback: Feedback = "full",
+    batch: int = 64,
+    lr: float = 1e-3,
+) -> Probe:
+    """Fit a variant's probe. ``full``: regress every action's success probability (what the senses could
+    tell at best); ``bandit``: one uniformly random action per trial and its sampled 0/1 outcome, binary
+    cross-entropy on that action only (what an RL agent exploring uniformly gets from the same trials)."""
+    torch.manual_seed(seed)
+    model = Probe(variant)
+    rng = np.random.default_rng(seed)
+    norm = model.encoder.norm
+    if norm is not None:
+        norm.update({k: torch.from_numpy(v) for k, v in train.obs.items()})
+    opt = torch.optim.Adam(model.parameters(), lr=lr)
+    target = torch.from_numpy(train.p_one)
+    taken = torch.from_numpy(rng.integers(0, N_ACTIONS, len(train)))
+    outcome = (
+        torch.from_numpy(rng.random(len(train)).astype(np.float32)) < target[torch.arange(len(train)), taken]
+    ).float()
+    for _ in range(epochs):
+        order = rng.permutation(len(train))
+        for i in range(0, len(order), batch):
+            idx = order[i : i + batch]
+            pred = model(_tensors(train, idx))
+            if feedback == "full":
+                loss = nn.functional.mse_loss(pred, target[idx])
+            else:
+                chosen = pred[torch.arange(len(idx)), taken[idx]].clamp(1e-6, 1 - 1e-6)
+                loss = nn.functional.binary_cross_entropy(chosen, outcome[idx])
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+    return model.eval()
+
+
+def score(choice: np.ndarray, test: ProbeData) -> dict[str, Any]:
+    """True success probability of the chosen actions, per material, and the coarse share."""
+    p = test.p_one[np.arange(len(test)), choice]
+    mats = np.asarray(test.material)
+    out: dict[str, Any] = {"success": round(float(p.mean()), 4), "per_material": {}, "coarse_share": {}}
+    for m in sorted(set(test.material)):
+        sel = mats == m
+        out["per_material"][m] = round(float(p[sel].mean()), 4)
+        out["coarse_share"][m] = round(float((choice[sel] >= N_FINE).mean()), 4)
+    return out
+
+
+def run(
+    materials: Sequence[str] = ("book", "winter_fabric"),
+    trials: int = 1500,
+    test_share: float = 0.25,
+    variants: Sequence[str] = ("OV", "NT", "NF", "ours"),
+    epochs: int = 30,
+    seed: int = 0,
+    feedback: Feedback = "full",
+    sim: dict[str, Any] | None = None,
+    overrides: Overrides | None = None,
+    checkpoints: Sequence[Any] = (),
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    """Collect, fit each variant, and compare with the oracle and the best fixed action on held-out trials."""
+    torch.set_num_threads(max(1, torch.get_num_threads()))
+    t0 = time.perf_counter()
+    with material_overrides(overrides):
+        parts = [collect(m, trials, seed * 1000 + i, sim) for i, m in enumerate(materials)]
+    data = ProbeData.concat(parts)
+    collect_s = time.perf_counter() - t0
+    test_mask = np.zeros(len(data), bool)
+    for m in materials:  # the last share of each cell's trials: later in its stack, never trained on
+        idx = np.flatnonzero(np.asarray(data.material) == m)
+        test_mask[idx[math.floor(len(idx) * (1 - test_share)) :]] = True
+    train, test = data.take(np.flatnonzero(~test_mask)), data.take(np.flatnonzero(test_mask))
+    result: dict[str, Any] = {
+        "benchmark": "sensors",
+        "materials": list(materials),
+        "trials_per_material": trials,
+        "test_trials": len(test),
+        "feedback": feedback,
+        "sim": sim or {},
+        "material_overrides": {k: dict(v) for k, v in (overrides or {}).items()},
+        "oracle": score(np.argmax(test.p_one, axis=1), test),
+        "fixed_best": score(np.full(len(test), int(np.argmax(train.p_one.mean(axis=0)))), test),
+        "variants": {},
+        "collect_s": round(collect_s, 1),
+    }
+    for v in variants:
+        t1 = time.perf_counter()
+        model = fit(v, train, epochs, seed, feedback)
+        with torch.no_grad():
+            pred = model(_tensors(test)).numpy()
+        result["variants"][v] = {
+            **score(np.argmax(pred, axis=1), test),
+            "fit_s": round(time.perf_counter() - t1, 1),
+        }
+        if progress is not None:
+            progress(f"{v}: {result['variants'][v]['success']:.3f}")
+    if checkpoints:
+        result["checkpoints"] = {str(c): checkpoint_report(c, test) for c in checkpoints}
+    return result
+
+
+def _grid_raw(selection: int) -> np.ndarray:
+    """Raw inner actions (N, 4) in [-1, 1] that discretize() maps onto each cell of a grid (omega 1)."""
+    from shared.spaces import GRIDS as SPACE_GRIDS
+    from shared.spaces import Selection
+
+    grid = SPACE_GRIDS[Selection(selection)]
+    g = GRIDS[0] if Selection(selection) is Selection.FINE else GRIDS[1]
+    cols = [
+        -1.0 + 2.0 * (v - ax.lo) / (ax.hi - ax.lo)
+        for v, ax in zip(g, (grid.x_mm, grid.z_mm, grid.theta_deg), strict=True)
+    ]
+    return np.stack([*cols, np.ones_like(g[0])], axis=1).astype(np.float32)
+
+
+def checkpoint_report(path: Any, test: ProbeData) -> dict[str, Any]:
+    """A trained checkpoint's deterministic choices on the probe's held-out trials, scored by the sim's odds.
+
+    Also: how many distinct actions it chooses (1 means it ignores its senses) and, for its inner critic,
+    the correlation across trials between its value and the true success probability of the same action
+    (near 0: the critic has not learned what the senses say about the outcome).
+    """
+    from pathlib import Path
+
+    from learner.trainer import DualSAC
+    from shared.config import SACConfig
+    from shared.spaces import Selection, aux_inner, discretize, select
+
+    loaded = DualSAC.load(SACConfig(), Path(path))
+    if loaded is None:
+        raise ValueError(f"no checkpoint at {path}")
+    sac, _ = loaded
+    pol = sac.policies
+    choices, q_rows = [], []
+    for i in range(len(test)):
+        obs = {k: torch.from_numpy(np.ascontiguousarray(v[i : i + 1])) for k, v in test.obs.items()}
+        with torch.no_grad():
+            if "outer" in pol:
+                m, _, _ = pol["outer"].actor.get_action_dist_params(
+                    {**obs, "aux": torch.from_numpy(aux_outer()[None])}
+                )
+                sel = select(float(torch.tanh(m)[0, 0]))
+            else:
+                sel = Selection.COARSE
+            inner = {**obs, "aux": torch.from_numpy(aux_inner(sel)[None])}
+            m, _, _ = pol["inner"].actor.get_action_dist_params(inner)
+            cmd = discretize(torch.tanh(m)[0].numpy(), sel)
+            g = GRIDS[0] if sel is Selection.FINE else GRIDS[1]
+            j = int(np.argmin((g[0] - cmd.x_mm) ** 2 + (g[1] - cmd.z_mm) ** 2 + (g[2] - cmd.theta_deg) ** 2))
+            choices.append(j + (0 if sel is Selection.FINE else N_FINE))
+            critic = pol["inner"].critic
+            probe_sel = Selection.FINE if "outer" in pol else Selection.COARSE
+            feats = critic.features_extractor({**obs, "aux": torch.from_numpy(aux_inner(probe_sel)[None])})
+            a = torch.from_numpy(_grid_raw(int(probe_sel)))
+            x = torch.cat([feats.expand(len(a), -1), a], dim=1)
+            q = torch.minimum(critic.q_networks[0](x), critic.q_networks[1](x))[:, 0]
+            q_rows.append(q.numpy())
+    choice = np.asarray(choices)
+    out = score(choice, test)
+    out["distinct_actions"] = len(set(choices))
+    q_all = np.asarray(q_rows)
+    p_all = test.p_one[:, :N_FINE] if "outer" in pol else test.p_one[:, N_FINE:]
+    corr = [
+        float(np.corrcoef(q_all[:, a], p_all[:, a])[0, 1])
+        for a in range(N_FINE)
+        if p_all[:, a].std() > 0.05 and q_all[:, a].std() > 1e-6
+    ]
+    out["critic_state_corr"] = round(float(np.mean(corr)), 4) if corr else None
+    out["variant"] = sac.variant.value
+    return out

@@ -1,0 +1,93 @@
+"""The sensor-information probe: the sim's own odds for every action, and probes scored against them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from hardware.sim import physics as ph
+from hardware.sim.trial import SimTrialRunner
+from hardware.sim.world import SimConfig
+from ltdom.benchmarks.sensors import GRIDS, N_ACTIONS, N_FINE, collect, run, score
+
+
+def test_collect_scores_every_action_of_both_grids_with_the_oracles_odds() -> None:
+    data = collect("book", 12, seed=3)
+    assert len(data) == 12 and data.p_one.shape == (12, N_ACTIONS) and N_ACTIONS == 2 * N_FINE
+    assert data.obs["vis"].shape == (12, 1, 40, 40) and data.obs["pro"].shape == (12, 6)
+    assert ((data.p_one >= 0) & (data.p_one <= 1)).all()
+    # the same cell, the same trials: the oracle's best success probability is the row's maximum
+    with SimTrialRunner(SimConfig(material="book", seed=3)) as runner:
+        w = runner.world
+        for i in range(3):
+            _, plan, _ = runner.observe()
+            pose = runner.slip_pose(plan)
+            _, _, p_best = w.oracle_choice(pose)
+            assert p_best == pytest.approx(float(data.p_one[i].max()), abs=0.011)
+            row = np.concatenate(
+                [ph.grasp_odds(w.top_state(), w.grasp_geometry(pose, *g)).p_one for g in GRIDS]
+            )
+            assert np.allclose(row, data.p_one[i], atol=1e-6)
+            best = int(np.argmax(row))
+            g = GRIDS[0] if best < N_FINE else GRIDS[1]
+            j = best % N_FINE
+            runner.grasp(float(g[0][j]), float(g[1][j]), float(g[2][j]))
+
+
+def test_score_reads_the_chosen_actions_true_odds_and_coarse_share() -> None:
+    data = collect("winter_fabric", 6, seed=1)
+    choice = np.array([0, 1, N_FINE, N_FINE + 1, 2, 3])
+    s = score(choice, data)
+    assert s["success"] == pytest.approx(float(data.p_one[np.arange(6), choice].mean()), abs=1e-4)
+    assert s["coarse_share"]["winter_fabric"] == pytest.approx(2 / 6, abs=1e-4)
+
+
+@pytest.mark.parametrize("feedback", ["full", "bandit"])
+def test_probes_are_bounded_by_the_oracle(feedback: str) -> None:
+    r = run(materials=("book",), trials=60, variants=("OV", "ours"), epochs=2, feedback=feedback)  # type: ignore[arg-type]
+    assert r["test_trials"] == 15
+    top = r["oracle"]["success"]
+    for v in ("OV", "ours"):
+        assert 0.0 <= r["variants"][v]["success"] <= top + 1e-9
+    assert r["fixed_best"]["success"] <= top + 1e-9
+
+
+def test_material_overrides_apply_for_the_run_only_and_reject_unknown_names() -> None:
+    from hardware.sim.materials import MATERIALS
+    from ltdom.benchmarks.sensors import material_overrides, parse_overrides
+
+    before = MATERIALS["printer_paper"]
+    ov = parse_overrides(["printer_paper.depth_bias_mm=2.5"])
+    with material_overrides(ov):
+        assert MATERIALS["printer_paper"].depth_bias_mm == 2.5
+    assert MATERIALS["printer_paper"] is before
+    with pytest.raises(ValueError, match="no field"), material_overrides({"printer_paper": {"nope": 1.0}}):
+        pass
+    assert MATERIALS["printer_paper"] is before
+    with (
+        pytest.raises(ValueError, match="unknown material"),
+        material_overrides({"paperr": {"curl_mm": 1.0}}),
+    ):
+        pass
+    for bad in ("printer_paper.depth_bias_mm", "depth_bias_mm=1", "printer_paper.curl_mm=x"):
+        with pytest.raises(ValueError):
+            parse_overrides([bad])
+
+
+@pytest.mark.parametrize("variant", ["ours", "SL"])
+def test_a_checkpoints_choices_are_scored_on_the_same_trials(tmp_path: Path, variant: str) -> None:
+    from learner.trainer import DualSAC
+    from ltdom.benchmarks.sensors import checkpoint_report
+    from shared.config import SACConfig
+
+    sac = DualSAC(SACConfig(seed=1), variant)
+    sac.save(tmp_path / "ck", {"param_version": 1})
+    data = collect("book", 10, seed=2)
+    r = checkpoint_report(tmp_path / "ck", data)
+    assert r["variant"] == variant and 1 <= r["distinct_actions"] <= 10
+    assert 0.0 <= r["success"] <= float(data.p_one.max(axis=1).mean()) + 1e-9
+    assert r["coarse_share"]["book"] == (1.0 if variant == "SL" else r["coarse_share"]["book"])
+    with pytest.raises(ValueError, match="no checkpoint"):
+        checkpoint_report(tmp_path / "missing", data)
