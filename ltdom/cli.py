@@ -119,13 +119,9 @@ def bench_transport(
 ) -> None:
     """Parameter fan-out latency and acknowledged ingest throughput against raw Zenoh puts."""
     from ltdom.benchmarks.transport import run
+    from ltdom.commands import write_json
 
     result = run(publishes=publishes, episodes=episodes)
-    text = json.dumps(result, indent=2)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
-    if as_json:
-        print(text)
-    else:
+    text = write_json(result, out, as_json)
+    if not as_json:
         Console().print_json(text)

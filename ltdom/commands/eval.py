@@ -12,6 +12,8 @@ from typing import Annotated, Any
 import typer
 from rich.console import Console
 
+from ltdom.commands import write_json
+
 err = Console(stderr=True)
 
 
@@ -232,13 +234,8 @@ def bench_learner(
     from ltdom.benchmarks.learner_bench import run
 
     result = run(blocks=blocks, steps=steps, threads=threads)
-    text = json.dumps(result, indent=2)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
-    if as_json:
-        print(text)
-    else:
+    write_json(result, out, as_json)
+    if not as_json:
         Console().print(
             f"ours {result['ours_updates_per_s']:.1f} updates/s, plain SB3 {result['sb3_updates_per_s']:.1f} "
             f"updates/s: {result['speedup']:.2f}x (single loop: {result['single_loop']['speedup']:.2f}x)"
@@ -299,12 +296,8 @@ def bench_sensors(
         )
     except ValueError as exc:  # an unknown object, material or field
         raise typer.BadParameter(str(exc).splitlines()[0]) from None
-    text = json.dumps(result, indent=2)
-    if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(text)
+    write_json(result, out, as_json)
     if as_json:
-        print(text)
         return
     rows = [("oracle", result["oracle"]), ("best fixed action", result["fixed_best"])]
     rows += list(result["variants"].items())

@@ -91,3 +91,21 @@ def test_a_checkpoints_choices_are_scored_on_the_same_trials(tmp_path: Path, var
     assert r["coarse_share"]["book"] == (1.0 if variant == "SL" else r["coarse_share"]["book"])
     with pytest.raises(ValueError, match="no checkpoint"):
         checkpoint_report(tmp_path / "missing", data)
+
+
+def test_the_cli_writes_the_json_and_refuses_bad_overrides_in_one_message(tmp_path: Path) -> None:
+    import json
+
+    from typer.testing import CliRunner
+
+    from ltdom.cli import app
+
+    out = tmp_path / "sensors.json"
+    args = ["bench", "sensors", "--materials", "book", "--trials", "20", "--epochs", "1", "--variants", "OV"]
+    res = CliRunner().invoke(app, [*args, "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(out.read_text())
+    assert doc["benchmark"] == "sensors" and set(doc["variants"]) == {"OV"} and doc["test_trials"] == 5
+    for bad in ("printer_paper.depth_bias_mm", "paper.depth_bias_mm=1", "printer_paper.nope=1"):
+        res = CliRunner().invoke(app, [*args, "--set", bad])
+        assert res.exit_code == 2 and "Traceback" not in res.output, res.output
