@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from hardware.sim.plant import PlantState, read_journal, read_state
+from hardware.sim.plant import JournalReader, PlantState, actuates, read_journal, read_state
 from ltdom.up import Fleet, UpOptions, free_port, summarize
 from shared import keys
 from shared.codec import WireError
@@ -390,11 +390,7 @@ def actor_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> Fault
             victim = f"cell-{rng.choice(h.fleet.ids)}"
             # kill it in the middle of an episode: once this process has moved or inflated, a little later
             plant, pid = h.plant_file(victim), h.fleet.procs[victim].pid
-            h.wait_until(
-                lambda plant=plant, pid=pid: acting(plant, pid),  # type: ignore[misc]
-                120,
-                f"{victim} to start an episode",
-            )
+            h.wait_until(acting(plant, pid), 120, f"{victim} to start an episode")
             time.sleep(rng.uniform(0.0, 0.3))
             h.check_alive()
             h.kill(victim)
@@ -418,12 +414,17 @@ def actor_kills(root: Path, n: int, rng: random.Random, cells: int = 2) -> Fault
     return row
 
 
-def acting(plant_file: Path, pid: int) -> bool:
-    """Whether process ``pid`` has moved the simulated arm or inflated a finger yet."""
-    return any(
-        ev["pid"] == pid and (ev["event"] == "move" or ev["index"] or ev["thumb"])
-        for ev in read_journal(plant_file)
-    )
+def acting(plant_file: Path, pid: int) -> Callable[[], bool]:
+    """A poll: whether process ``pid`` has moved the simulated arm or inflated a finger yet (reads only the
+    journal lines added since the last poll)."""
+    reader = JournalReader(plant_file)
+    seen = [False]
+
+    def poll() -> bool:
+        seen[0] = seen[0] or any(ev["pid"] == pid and actuates(ev) for ev in reader.new_events())
+        return seen[0]
+
+    return poll
 
 
 def plant_safety(plant_files: list[Path]) -> dict[str, Any]:
@@ -442,12 +443,12 @@ def plant_safety(plant_files: list[Path]) -> dict[str, Any]:
             prev = events[0]
             ok = None
             for ev in events[1:]:
-                if ev["event"] == "move" or ev["index"] or ev["thumb"]:
-                    ok = PlantState(bool(prev["index"]), bool(prev["thumb"]), bool(prev["arm_stopped"])).safe
+                if actuates(ev):
+                    ok = PlantState.from_event(prev).safe
                     break
                 prev = ev
             if ok is None:
-                ok = PlantState(bool(prev["index"]), bool(prev["thumb"]), bool(prev["arm_stopped"])).safe
+                ok = PlantState.from_event(prev).safe
             if ok:
                 safe += 1
             else:

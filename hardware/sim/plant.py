@@ -32,6 +32,16 @@ class PlantState:
         """Fingers deflated and arm stopped."""
         return not self.index and not self.thumb and self.arm_stopped
 
+    @classmethod
+    def from_event(cls, event: dict[str, object]) -> PlantState:
+        """The state a journal line records."""
+        return cls(bool(event["index"]), bool(event["thumb"]), bool(event["arm_stopped"]))
+
+
+def actuates(event: dict[str, object]) -> bool:
+    """Whether a journal line shows the process acting: the arm moving or a finger inflated."""
+    return event["event"] == "move" or bool(event["index"]) or bool(event["thumb"])
+
 
 class Plant:
     """File-backed physical state of one simulated cell."""
@@ -41,7 +51,18 @@ class Plant:
         self.journal = path.with_name(path.name + ".journal")
         path.parent.mkdir(parents=True, exist_ok=True)
         self.state = read_state(path)
+        self._end_torn_line()
         self._record("attach", self.state)
+
+    def _end_torn_line(self) -> None:
+        """A process killed mid-write leaves a line without its newline; end it, so that it does not swallow
+        this process's first line."""
+        if not self.journal.exists() or self.journal.stat().st_size == 0:
+            return
+        with open(self.journal, "rb+") as f:
+            f.seek(-1, os.SEEK_END)
+            if f.read(1) != b"\n":
+                f.write(b"\n")
 
     def set(self, event: str, state: PlantState) -> None:
         """Record a change (nothing is written when the state is unchanged)."""
@@ -83,13 +104,31 @@ def read_state(path: Path) -> PlantState:
 
 def read_journal(path: Path) -> list[dict[str, object]]:
     """Every journal line of the plant at ``path``; a torn last line (a kill mid-write) is skipped."""
-    journal = path.with_name(path.name + ".journal")
-    out: list[dict[str, object]] = []
-    if not journal.exists():
+    return JournalReader(path).new_events()
+
+
+class JournalReader:
+    """Reads a plant's journal incrementally: each call returns only the complete lines added since the last.
+
+    A poll loop that reread the whole journal would cost more with every change the run made.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.journal = path.with_name(path.name + ".journal")
+        self._offset = 0
+
+    def new_events(self) -> list[dict[str, object]]:
+        if not self.journal.exists():
+            return []
+        with open(self.journal, "rb") as f:
+            f.seek(self._offset)
+            data = f.read()
+        end = data.rfind(b"\n") + 1  # a line still being written is read next time
+        self._offset += end
+        out: list[dict[str, object]] = []
+        for line in data[:end].splitlines():
+            try:
+                out.append(json.loads(line))
+            except (json.JSONDecodeError, UnicodeDecodeError):
+                continue  # a line torn by a kill mid-write, followed by the next process's lines
         return out
-    for line in journal.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
-    return out

@@ -94,3 +94,25 @@ def test_an_unreadable_plant_file_refuses_to_start_in_one_line(tmp_path: Path, c
         build_cell(_cfg(plant), "a")
     assert "\n" not in str(err.value) and str(plant) in str(err.value)
     assert plant.read_text(encoding="latin-1") == content  # the evidence is left for the lab to look at
+
+
+def test_the_journal_is_read_incrementally_and_a_torn_line_swallows_nothing(tmp_path: Path) -> None:
+    from hardware.sim.plant import JournalReader, Plant, actuates
+
+    plant = tmp_path / "plant.json"
+    reader = JournalReader(plant)
+    assert reader.new_events() == []
+    p = Plant(plant)
+    p.set("valves", PlantState(index=True, thumb=False, arm_stopped=True))
+    first = reader.new_events()
+    assert [e["event"] for e in first] == ["attach", "valves"] and actuates(first[1])
+    assert not actuates(first[0]) and reader.new_events() == []  # nothing new, nothing again
+    journal = plant.with_name(plant.name + ".journal")
+    with open(journal, "a") as f:
+        f.write('{"t": 1.0, "pid": 1, "event": "mo')  # killed mid-write
+    assert reader.new_events() == []  # an unfinished line waits
+    again = Plant(plant)  # the next process
+    events = reader.new_events()
+    assert [e["event"] for e in events] == ["attach"] and events[0]["pid"] == os.getpid()
+    assert PlantState.from_event(events[0]) == again.state == PlantState(index=True, thumb=False)
+    assert [e["event"] for e in read_journal(plant)] == ["attach", "valves", "attach"]
