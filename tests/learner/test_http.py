@@ -325,15 +325,23 @@ def test_label_changes_the_store_and_the_replay_buffer(system: System) -> None:
 
 
 def test_metrics_parse_and_count_episodes_per_cell(system: System) -> None:
+    # the cells keep producing while the scrape runs: each figure must lie between the counts just before
+    # and just after it
+    before = {c: system.stored(c) for c in ("a", "b")}
+    updates_before = system.learner.sac.updates
     r = system.http.get("/metrics")
+    after = {c: system.stored(c) for c in ("a", "b")}
+    updates_after = system.learner.sac.updates
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/plain")
     families = {f.name: f for f in text_string_to_metric_families(r.text)}
     stored = {s.labels["cell"]: s.value for s in families["ltdom_cell_episodes_stored"].samples}
-    assert stored["a"] == system.stored("a") and stored["b"] == system.stored("b")
+    for c in ("a", "b"):
+        assert before[c] <= stored.get(c, 0.0) <= after[c]
     assert families["ltdom_cell_episodes_stored"].type == "counter"
     total = next(s.value for s in families["ltdom_learner_episodes_stored"].samples)
-    assert total == system.stored("a") + system.stored("b")
-    assert next(s.value for s in families["ltdom_learner_updates"].samples) == system.learner.sac.updates
+    assert sum(before.values()) <= total <= sum(after.values())
+    updates = next(s.value for s in families["ltdom_learner_updates"].samples)
+    assert updates_before <= updates <= updates_after
     states = {(s.labels["cell"], s.labels["state"]): s.value for s in families["ltdom_cell_state"].samples}
     assert sum(v for (c, _), v in states.items() if c == "a") == 1.0
     assert "ltdom_material_success_rate" in families and "ltdom_cell_heartbeat_age_seconds" in families
