@@ -44,8 +44,12 @@ def test_recording_plays_back_through_the_driver(tmp_path: Path) -> None:
         with pytest.raises(SensorTimeout):
             while True:
                 got.append(cam.capture())
-        assert len(got) == 4  # frame 0 was read at start-up for the intrinsics
-        for k, f in enumerate(got, start=1):
+        # frame 0 was read at start-up for the intrinsics; until the driver switches the playback out of
+        # real time (right after the pipeline starts) a loaded machine may miss one more, but never more,
+        # and never out of order
+        sources = [next(k for k, (c, _) in enumerate(frames) if np.array_equal(f.color, c)) for f in got]
+        assert sources in ([1, 2, 3, 4], [2, 3, 4]), sources
+        for k, f in zip(sources, got, strict=True):
             color, depth = frames[k]
             assert f.color.dtype == np.uint8 and f.depth.dtype == np.float32
             assert np.array_equal(f.color, color)
