@@ -3,11 +3,11 @@
 The training set is fixed up front: ``images`` masks, a share rendered fresh by the synthetic renderers and the
 rest augmentations (rotation, scaling, translation) of the annotated scenes. Each step takes a batch of
 (mask, rotation) pairs: half at the rotation nearest the annotated direction, a quarter 90 degrees from it, a
-quarter at a random one; a disc (rotation-symmetric) at any rotation, with its label family's member for that
-rotation as the target (none where its rim was out of view). The input is a ``crop`` x ``crop`` window of the rotated network input around the
-object (the network is fully convolutional; the fast inference path runs on such windows too), the target a
-Gaussian blob at the annotated point, scaled by how close the rotation is to the annotated direction.
-Training resumes from ``out/state.pt``.
+quarter at a random one; a disc (rotation-symmetric) at any rotation, with its label family's member for
+that rotation as the target (none where its rim was out of view). The input is a ``crop`` x ``crop`` window
+of the rotated network input around the object (the network is fully convolutional; the fast inference path
+runs on such windows too), the target a Gaussian blob at the annotated point, scaled by how close the
+rotation is to the annotated direction. Training resumes from ``out/state.pt``.
 """
 
 from __future__ import annotations
@@ -112,9 +112,8 @@ class TrainSet:
     uv: np.ndarray  # (N, 2)
     direction: np.ndarray  # (N,)
     kinds: list[str]
-    disc: (
-        np.ndarray
-    )  # (N, 4): centre u, v, label radius, rim radius (px) of rotation-symmetric kinds, else NaN
+    # (N, 4): centre u, v, label radius and rim radius (px) of rotation-symmetric kinds, NaN for the others
+    disc: np.ndarray
 
     def mask(self, i: int) -> np.ndarray:
         return np.unpackbits(self.packed[i], axis=1, count=self.width).astype(bool)
@@ -393,21 +392,18 @@ def evaluate(
         try:
             slip = planner.plan(sc.frame, sc.hand_eye)
             pw = np.asarray(sc.annotation.point_world)
+            want_dir = sc.annotation.direction_deg
+            extra: dict[str, Any] = {}
             if sc.annotation.kind in ROTATION_SYMMETRIC and sc.spec is not None:
                 # the label family's member in the chosen direction; the direction must point out of the
                 # disc at the chosen point
-                fixed_err = float(np.linalg.norm(slip.point_world - pw) * 1000.0)
+                extra["err_mm_direction0"] = float(np.linalg.norm(slip.point_world - pw) * 1000.0)
                 member, _ = annotate(sc.spec, sc.annotation.preference, slip.direction_deg)
                 pw = np.array([member[0], member[1], pw[2]])
                 c = np.asarray(sc.spec.centre_xy_m)
-                outward = math.degrees(math.atan2(slip.point_world[1] - c[1], slip.point_world[0] - c[0]))
-                err_mm = float(np.linalg.norm(slip.point_world - pw) * 1000.0)
-                dir_err = angle_diff_deg(slip.direction_deg, outward)
-                extra: dict[str, Any] = {"err_mm_direction0": fixed_err}
-            else:
-                err_mm = float(np.linalg.norm(slip.point_world - pw) * 1000.0)
-                dir_err = angle_diff_deg(slip.direction_deg, sc.annotation.direction_deg)
-                extra = {}
+                want_dir = math.degrees(math.atan2(slip.point_world[1] - c[1], slip.point_world[0] - c[0]))
+            err_mm = float(np.linalg.norm(slip.point_world - pw) * 1000.0)
+            dir_err = angle_diff_deg(slip.direction_deg, want_dir)
             other = (compare or {}).get(sc.annotation.kind)
             if other is not None:
                 if sc.spec is None:

@@ -38,6 +38,10 @@ class PlantState:
         return cls(bool(event["index"]), bool(event["thumb"]), bool(event["arm_stopped"]))
 
 
+JOURNAL_KEYS = frozenset({"t", "pid", "event", "index", "thumb", "arm_stopped"})
+"""What every journal line holds; a line without them is not one the plant wrote, and is skipped."""
+
+
 def actuates(event: dict[str, object]) -> bool:
     """Whether a journal line shows the process acting: the arm moving or a finger inflated."""
     return event["event"] == "move" or bool(event["index"]) or bool(event["thumb"])
@@ -90,8 +94,7 @@ def read_state(path: Path) -> PlantState:
         return PlantState()
     try:
         data = json.loads(path.read_text())
-        values = [data[k] for k in ("index", "thumb", "arm_stopped")]
-        if not all(isinstance(v, bool) for v in values):
+        if not all(isinstance(data[k], bool) for k in ("index", "thumb", "arm_stopped")):
             raise ValueError("index, thumb and arm_stopped must be true or false")
     except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError) as exc:
         reason = f"missing key {exc}" if isinstance(exc, KeyError) else str(exc)
@@ -99,7 +102,7 @@ def read_state(path: Path) -> PlantState:
             f"hardware.sim.plant_file: {path} holds no readable plant state ({reason}); "
             "check the hand and arm, then delete the file to start deflated and stopped"
         ) from None
-    return PlantState(*values)
+    return PlantState.from_event(data)
 
 
 def read_journal(path: Path) -> list[dict[str, object]]:
@@ -128,7 +131,9 @@ class JournalReader:
         out: list[dict[str, object]] = []
         for line in data[:end].splitlines():
             try:
-                out.append(json.loads(line))
+                ev = json.loads(line)
             except (json.JSONDecodeError, UnicodeDecodeError):
-                continue  # a line torn by a kill mid-write, followed by the next process's lines
+                continue  # a line torn by a kill mid-write
+            if isinstance(ev, dict) and JOURNAL_KEYS <= ev.keys():
+                out.append(ev)
         return out

@@ -274,15 +274,14 @@ def run(
 
 def _grid_raw(selection: int) -> np.ndarray:
     """Raw inner actions (N, 4) in [-1, 1] that discretize() maps onto each cell of a grid (omega 1)."""
+    from hardware.sim.trial import grid_raw
     from shared.spaces import GRIDS as SPACE_GRIDS
     from shared.spaces import Selection
 
     grid = SPACE_GRIDS[Selection(selection)]
     g = GRIDS[0] if Selection(selection) is Selection.FINE else GRIDS[1]
-    cols = [
-        -1.0 + 2.0 * (v - ax.lo) / (ax.hi - ax.lo)
-        for v, ax in zip(g, (grid.x_mm, grid.z_mm, grid.theta_deg), strict=True)
-    ]
+    axes = (grid.x_mm, grid.z_mm, grid.theta_deg)
+    cols = [grid_raw(v, ax.lo, ax.hi) for v, ax in zip(g, axes, strict=True)]
     return np.stack([*cols, np.ones_like(g[0])], axis=1).astype(np.float32)
 
 
@@ -297,6 +296,7 @@ def checkpoint_report(path: Any, test: ProbeData) -> dict[str, Any]:
 
     from learner.trainer import DualSAC
     from shared.config import SACConfig
+    from shared.messages import Observation
     from shared.spaces import Selection, aux_inner, discretize, select
 
     loaded = DualSAC.load(SACConfig(), Path(path))
@@ -306,18 +306,11 @@ def checkpoint_report(path: Any, test: ProbeData) -> dict[str, Any]:
     pol = sac.policies
     choices, q_rows = [], []
     for i in range(len(test)):
-        obs = {k: torch.from_numpy(np.ascontiguousarray(v[i : i + 1])) for k, v in test.obs.items()}
+        sensed = {k: np.ascontiguousarray(v[i]) for k, v in test.obs.items()}
+        sel = select(float(sac.act("outer", Observation(**sensed, aux=aux_outer()))[0]))
+        cmd = discretize(sac.act("inner", Observation(**sensed, aux=aux_inner(sel))), sel)
+        obs = {k: torch.from_numpy(v[None]) for k, v in sensed.items()}
         with torch.no_grad():
-            if "outer" in pol:
-                m, _, _ = pol["outer"].actor.get_action_dist_params(
-                    {**obs, "aux": torch.from_numpy(aux_outer()[None])}
-                )
-                sel = select(float(torch.tanh(m)[0, 0]))
-            else:
-                sel = Selection.COARSE
-            inner = {**obs, "aux": torch.from_numpy(aux_inner(sel)[None])}
-            m, _, _ = pol["inner"].actor.get_action_dist_params(inner)
-            cmd = discretize(torch.tanh(m)[0].numpy(), sel)
             g = GRIDS[0] if sel is Selection.FINE else GRIDS[1]
             j = int(np.argmin((g[0] - cmd.x_mm) ** 2 + (g[1] - cmd.z_mm) ** 2 + (g[2] - cmd.theta_deg) ** 2))
             choices.append(j + (0 if sel is Selection.FINE else N_FINE))

@@ -93,3 +93,19 @@ def test_a_disc_is_scored_against_its_label_in_the_chosen_direction_and_must_sli
     # the rim point at 30 degrees but a slip along 0: neither the point nor the direction is right
     wrong = evaluate(_RimPlanner(77, 30.0, 0.0), n=4, seed=77, kinds=("pancake",))
     assert wrong["point_within_10mm"] == 0.0 and wrong["direction_within_15deg"] == 0.0
+
+
+def test_a_training_set_without_disc_labels_is_refused_with_a_way_out(tmp_path: Path) -> None:
+    import pytest
+
+    old = tmp_path / "dataset.npz"
+    np.savez_compressed(
+        old,
+        packed=np.zeros((1, 4, 1), np.uint8),
+        width=8,
+        uv=np.zeros((1, 2)),
+        direction=np.zeros(1),
+        kinds=np.array(["book"]),
+    )
+    with pytest.raises(ValueError, match=r"older ltdom.*new --out"):
+        TrainSet.load(old)

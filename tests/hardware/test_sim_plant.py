@@ -116,3 +116,17 @@ def test_the_journal_is_read_incrementally_and_a_torn_line_swallows_nothing(tmp_
     assert [e["event"] for e in events] == ["attach"] and events[0]["pid"] == os.getpid()
     assert PlantState.from_event(events[0]) == again.state == PlantState(index=True, thumb=False)
     assert [e["event"] for e in read_journal(plant)] == ["attach", "valves", "attach"]
+
+
+def test_journal_lines_the_plant_did_not_write_are_skipped(tmp_path: Path) -> None:
+    from hardware.sim.plant import JournalReader, Plant
+
+    plant = tmp_path / "plant.json"
+    Plant(plant)
+    journal = plant.with_name(plant.name + ".journal")
+    with open(journal, "ab") as f:
+        f.write(b'[1, 2]\n"text"\n{"event": "move"}\n\xff\xfe\n{"t": 1, "pid": 2, "event": "valves"}\n')
+    Plant(plant)
+    events = JournalReader(plant).new_events()
+    assert [e["event"] for e in events] == ["attach", "attach"]
+    assert plant_safety([plant])["starts"] == 1  # one process (this one) attached, bad lines ignored
