@@ -163,10 +163,14 @@ class RunningNorm(nn.Module):
     """
 
     CLIP = 10.0
+    GROUPS: tuple[tuple[str, ...], ...] = (("ind", "thu"),)
+    """Sensors of one kind: no channel's std counts as less than REL_FLOOR of the group's largest one."""
+    REL_FLOOR = 0.1
 
     def __init__(self, channels: dict[str, int]) -> None:
         super().__init__()
         self.keys = tuple(channels)
+        self.groups = [tuple(k for k in g if k in channels) for g in self.GROUPS]
         for k, c in channels.items():
             self.register_buffer(f"{k}_mean", torch.zeros(c))
             self.register_buffer(f"{k}_var", torch.ones(c))
@@ -198,10 +202,27 @@ class RunningNorm(nn.Module):
         if n_new is not None:
             self.count += n_new
 
+    def floors(self) -> dict[str, torch.Tensor]:
+        """Smallest variance each sensor's channels are divided by.
+
+        A channel that carries only noise (the thumb out of contact, the index's beta shear on paper) would
+        otherwise be standardised to unit variance, as loud as the signal channels of the same sensor.
+        """
+        out: dict[str, torch.Tensor] = {}
+        for g in self.groups:
+            if g:
+                top = torch.stack([self._stats(k)[1].max() for k in g]).max()
+                for k in g:
+                    out[k] = top * self.REL_FLOOR**2
+        return out
+
     def forward(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         out = dict(obs)
+        floors = self.floors()
         for k in self.keys:
             mean, var = self._stats(k)
+            if k in floors:
+                var = torch.maximum(var, floors[k])
             shape = (1, -1) + (1,) * (obs[k].dim() - 2)
             out[k] = ((obs[k] - mean.view(shape)) * torch.rsqrt(var.view(shape) + 1e-8)).clamp(
                 -self.CLIP, self.CLIP

@@ -16,6 +16,18 @@ FIELD_SHAPE = (25, 25, 3)
 Finger = Literal["index", "thumb"]
 
 
+def deadband(field: np.ndarray, threshold_mm: float) -> np.ndarray:
+    """Soft-threshold a deformation field: values within +-threshold become 0, larger ones shrink by it.
+
+    A fingertip out of contact (the thumb during the slip) reads only noise; standardised by the learner,
+    that noise would be blown up to unit variance and become a per-episode fingerprint the critic memorises.
+    """
+    if threshold_mm <= 0.0:
+        return field
+    f = np.asarray(field, dtype=np.float32)
+    return (np.sign(f) * np.maximum(np.abs(f) - np.float32(threshold_mm), 0.0)).astype(np.float32)
+
+
 @dataclass(frozen=True)
 class TactileFrame:
     """raw: the sensor's uint8 image; field: float32 (25, 25, 3) deformation in mm; timestamp in seconds."""
@@ -32,6 +44,8 @@ class TactileConfig(StrictModel):
     """Which driver: sim (the compound-eye sensor driver is added later and imported lazily)."""
     max_age_s: float = 0.1
     """A frame older than this raises StaleData."""
+    deadband_mm: float = Field(0.015, ge=0.0)
+    """Deformations below this are sensor noise (3 sigma of the sim's): the field is soft-thresholded by it (0: off)."""
 
 
 @runtime_checkable

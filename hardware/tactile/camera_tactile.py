@@ -28,7 +28,14 @@ import cv2
 import numpy as np
 
 from hardware.errors import HardwareError, InvalidReading, StaleData
-from hardware.tactile.base import FIELD_SHAPE, CameraTactileConfig, Finger, TactileCameraSpec, TactileFrame
+from hardware.tactile.base import (
+    FIELD_SHAPE,
+    CameraTactileConfig,
+    Finger,
+    TactileCameraSpec,
+    TactileFrame,
+    deadband,
+)
 
 log = logging.getLogger(__name__)
 
@@ -238,7 +245,7 @@ class CameraTactile:
         if self.cfg.refresh_when_open and self.is_open is not None and self.is_open():
             self.pipeline.set_reference([raw])
             self.refreshes += 1
-        return TactileFrame(raw, field, stamp)
+        return TactileFrame(raw, deadband(field, self.cfg.deadband_mm), stamp)
 
     def close(self) -> None:
         self._cap.release()

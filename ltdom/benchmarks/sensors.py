@@ -35,7 +35,7 @@ from hardware.sim import physics as ph
 from shared.spaces import COARSE, FINE, OBS_SHAPES, aux_outer
 
 SENSOR_KEYS = ("vis", "ind", "thu", "pro")
-Feedback = Literal["full", "bandit"]
+Feedback = Literal["full", "bandit", "critic"]
 
 
 def _grid(grid: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -158,6 +158,44 @@ class Probe(nn.Module):
         return torch.sigmoid(self.head(self.encoder(obs)))
 
 
+class CriticProbe(nn.Module):
+    """A variant's encoder read with the inner loop's aux, and the inner critic's head over (features, raw
+    action): the shape of the policy's own inner critic, so that it can be fitted the way SAC fits it."""
+
+    def __init__(self, variant: str) -> None:
+        super().__init__()
+        import gymnasium as gym
+
+        from shared.networks import MultisensoryExtractor
+
+        space = gym.spaces.Dict(
+            {k: gym.spaces.Box(-np.inf, np.inf, shape, np.float32) for k, shape in OBS_SHAPES.items()}
+        )
+        self.encoder = MultisensoryExtractor(space, variant=variant)
+        self.head = nn.Sequential(nn.Linear(self.encoder.features_dim + 4, 64), nn.ReLU(), nn.Linear(64, 1))
+        self.raw: torch.Tensor
+        self.fine: torch.Tensor
+        self.register_buffer("raw", torch.from_numpy(np.concatenate([_grid_raw(1), _grid_raw(0)])))
+        self.register_buffer("fine", torch.arange(N_ACTIONS) < N_FINE)
+
+    def q(self, obs: dict[str, torch.Tensor], action: torch.Tensor) -> torch.Tensor:
+        """Value of action indices (B,) in the states ``obs`` (B)."""
+        sel = self.fine[action].float()
+        aux = torch.stack((sel, torch.ones_like(sel)), dim=1)
+        feats = self.encoder({**obs, "aux": aux})
+        return self.head(torch.cat((feats, self.raw[action]), dim=1))[:, 0]
+
+    def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        n = len(obs["pro"])
+        out = torch.empty(n, N_ACTIONS)
+        for fine in (True, False):
+            aux = torch.tensor([[float(fine), 1.0]]).expand(n, 2)
+            feats = self.encoder({**obs, "aux": aux})
+            for j in torch.nonzero(self.fine == fine).flatten().tolist():
+                out[:, j] = self.head(torch.cat((feats, self.raw[j].expand(n, 4)), dim=1))[:, 0]
+        return out
+
+
 def _tensors(d: ProbeData, idx: np.ndarray | None = None) -> dict[str, torch.Tensor]:
     sel = slice(None) if idx is None else idx
     out = {k: torch.from_numpy(np.ascontiguousarray(v[sel])) for k, v in d.obs.items()}
@@ -174,12 +212,14 @@ def fit(
     feedback: Feedback = "full",
     batch: int = 64,
     lr: float = 1e-3,
-) -> Probe:
+) -> Probe | CriticProbe:
     """Fit a variant's probe. ``full``: regress every action's success probability (what the senses could
     tell at best); ``bandit``: one uniformly random action per trial and its sampled 0/1 outcome, binary
-    cross-entropy on that action only (what an RL agent exploring uniformly gets from the same trials)."""
+    cross-entropy on that action only (what an RL agent exploring uniformly gets from the same trials);
+    ``critic``: the same outcomes, fitted by a CriticProbe with SAC's critic loss (MSE), which can share what
+    it learns between neighbouring actions as the policy's critic does."""
     torch.manual_seed(seed)
-    model = Probe(variant)
+    model: Probe | CriticProbe = CriticProbe(variant) if feedback == "critic" else Probe(variant)
     rng = np.random.default_rng(seed)
     norm = model.encoder.norm
     if norm is not None:
@@ -194,10 +234,12 @@ def fit(
         order = rng.permutation(len(train))
         for i in range(0, len(order), batch):
             idx = order[i : i + batch]
-            pred = model(_tensors(train, idx))
-            if feedback == "full":
-                loss = nn.functional.mse_loss(pred, target[idx])
+            if isinstance(model, CriticProbe):
+                loss = nn.functional.mse_loss(model.q(_tensors(train, idx), taken[idx]), outcome[idx])
+            elif feedback == "full":
+                loss = nn.functional.mse_loss(model(_tensors(train, idx)), target[idx])
             else:
+                pred = model(_tensors(train, idx))
                 chosen = pred[torch.arange(len(idx)), taken[idx]].clamp(1e-6, 1 - 1e-6)
                 loss = nn.functional.binary_cross_entropy(chosen, outcome[idx])
             opt.zero_grad(set_to_none=True)

@@ -254,7 +254,8 @@ def bench_sensors(
     feedback: Annotated[
         str,
         typer.Option(
-            help="full: every action's success probability; bandit: one random action's 0/1 outcome."
+            help="full: every action's success probability; bandit: one random action's 0/1 outcome; "
+            "critic: the same outcomes fitted by a critic-shaped probe (SAC's loss)."
         ),
     ] = "full",
     seed: Annotated[int, typer.Option(help="Seed of the cells and the probes.")] = 0,
@@ -280,8 +281,8 @@ def bench_sensors(
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="--set") from None
 
-    if feedback not in ("full", "bandit"):
-        raise typer.BadParameter("feedback must be full or bandit", param_hint="--feedback")
+    if feedback not in ("full", "bandit", "critic"):
+        raise typer.BadParameter("feedback must be full, bandit or critic", param_hint="--feedback")
     names = [parse_variant(v.strip()).value for v in variants.split(",") if v.strip()]
     try:
         result = run(

@@ -44,7 +44,7 @@ def test_score_reads_the_chosen_actions_true_odds_and_coarse_share() -> None:
     assert s["coarse_share"]["winter_fabric"] == pytest.approx(2 / 6, abs=1e-4)
 
 
-@pytest.mark.parametrize("feedback", ["full", "bandit"])
+@pytest.mark.parametrize("feedback", ["full", "bandit", "critic"])
 def test_probes_are_bounded_by_the_oracle(feedback: str) -> None:
     r = run(materials=("book",), trials=60, variants=("OV", "ours"), epochs=2, feedback=feedback)  # type: ignore[arg-type]
     assert r["test_trials"] == 15
@@ -52,6 +52,25 @@ def test_probes_are_bounded_by_the_oracle(feedback: str) -> None:
     for v in ("OV", "ours"):
         assert 0.0 <= r["variants"][v]["success"] <= top + 1e-9
     assert r["fixed_best"]["success"] <= top + 1e-9
+
+
+def test_the_critic_probe_scores_every_action_as_it_was_trained() -> None:
+    """forward() (scoring all 224 actions) and q() (training on one) must agree action by action: the fine
+    grid first, then the coarse one, each with its own aux selection and raw action."""
+    import torch
+
+    from ltdom.benchmarks.sensors import CriticProbe, _tensors
+
+    data = collect("book", 4, seed=5)
+    torch.manual_seed(0)
+    probe = CriticProbe("ours")
+    obs = _tensors(data)
+    with torch.no_grad():
+        table = probe(obs)
+        for a in (0, N_FINE - 1, N_FINE, N_ACTIONS - 1, 37):
+            q = probe.q(obs, torch.full((4,), a))
+            torch.testing.assert_close(table[:, a], q)
+    assert not torch.allclose(table[:, 0], table[:, N_FINE])  # the selection reaches the encoder
 
 
 def test_material_overrides_apply_for_the_run_only_and_reject_unknown_names() -> None:

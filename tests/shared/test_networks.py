@@ -241,3 +241,32 @@ def test_running_norm_matches_the_data_statistics_and_travels_with_the_weights()
     assert float(norm.count) == 13.0
     ext = MultisensoryExtractor(observation_space(), "ours")
     assert ext.norm is not None and "norm.vis_mean" in ext.state_dict()
+
+
+def test_running_norm_keeps_a_noise_only_fingertip_quiet() -> None:
+    """The thumb out of contact and the index's beta shear on paper carry only noise; standardised to unit
+    variance they would be as loud as the index's load, a per-episode fingerprint the critic memorises."""
+    from shared.networks import RunningNorm
+
+    g = torch.Generator().manual_seed(3)
+    n = 64
+    load = 0.3 * torch.rand(n, 1, 1, 1, generator=g)
+    ind = torch.cat(
+        (
+            -1.5 * load * torch.ones(n, 1, 25, 25),
+            0.005 * torch.randn(n, 1, 25, 25, generator=g),
+            load.expand(n, 1, 25, 25),
+        ),
+        dim=1,
+    )
+    thu = 0.005 * torch.randn(n, 3, 25, 25, generator=g)
+    norm = RunningNorm({"ind": 3, "thu": 3, "pro": 6})
+    pro = 0.001 * torch.randn(n, 6, generator=g)  # not a fingertip: standardised as before
+    norm.update({"ind": ind, "thu": thu, "pro": pro})
+    out = norm({"ind": ind, "thu": thu, "pro": pro})
+    assert abs(float(out["ind"][:, 2].std()) - 1.0) < 0.05  # the signal channel: unit variance
+    # noise is divided by a tenth of the loudest fingertip channel's std at least, not by its own
+    loudest = float(ind[:, 0].std())
+    assert float(out["ind"][:, 1].std()) < 1.1 * 0.005 / (0.1 * loudest) < 0.5
+    assert float(out["thu"].std()) < 1.1 * 0.005 / (0.1 * loudest)
+    assert abs(float(out["pro"].std()) - 1.0) < 0.1
