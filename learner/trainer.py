@@ -147,11 +147,11 @@ class DualSAC:
         lr = cfg.learning_rate
         self.actor_opt = torch.optim.Adam(self.actor_params, lr=lr, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic_params, lr=lr, fused=True)
-        # SB3 "auto" entropy: log(alpha) starts at log(ent_coef_init), target -dim(A), per loop
+        # SB3 "auto" entropy coefficient: log(alpha) starts at log(ent_coef_init); target per loop from the config
         self.log_alpha = nn.Parameter(torch.full((len(self.loops),), math.log(cfg.ent_coef_init)))
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=lr, fused=True)
         self.target_entropy = torch.tensor(
-            [-float(get_action_dim(action_spaces()[loop])) for loop in self.loops]
+            [cfg.target_entropy_per_dim * float(get_action_dim(action_spaces()[loop])) for loop in self.loops]
         )
         self.buffer = ReplayStore(cfg.buffer_size)
         self.generator = torch.Generator().manual_seed(cfg.seed)

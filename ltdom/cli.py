@@ -12,7 +12,13 @@ from rich.console import Console
 
 from ltdom.commands.cell import app as cell_app
 from ltdom.commands.cell import calibrate_app
-from ltdom.commands.eval import bench_learner, bench_learning, bench_sensors, eval_command
+from ltdom.commands.eval import (
+    bench_learner,
+    bench_learning,
+    bench_learning_report,
+    bench_sensors,
+    eval_command,
+)
 from ltdom.commands.faults import faults as faults_command
 from ltdom.commands.reward import app as reward_app
 from ltdom.commands.router import router as router_command
@@ -31,6 +37,7 @@ app.add_typer(cell_app, name="cell")
 app.add_typer(calibrate_app, name="calibrate")
 bench_app.command("slip")(bench_slip)
 bench_app.command("learning")(bench_learning)
+bench_app.command("learning-report")(bench_learning_report)
 bench_app.command("learner")(bench_learner)
 bench_app.command("sensors")(bench_sensors)
 app.command("eval")(eval_command)

@@ -161,5 +161,7 @@ class SACConfig(StrictModel):
     """Hidden layers of the actor and critic MLP heads (S7: {64, 1} outer, {64, 4} inner = one of 64)."""
     ent_coef_init: float = Field(1.0, gt=0)
     """Initial entropy coefficient of SB3's automatic tuning ("auto" starts at 1.0; "auto_0.1" at 0.1)."""
+    target_entropy_per_dim: float = Field(-0.25, le=0.0)
+    """Entropy target per action dimension (SB3's "auto" is -1: a near-deterministic one-step policy)."""
     seed: int = 0
     """Seed for network initialisation and sampling."""

@@ -16,6 +16,30 @@ FIELD_SHAPE = (25, 25, 3)
 Finger = Literal["index", "thumb"]
 
 
+def smooth(field: np.ndarray, cells: int) -> np.ndarray:
+    """Box-average a (rows, cols, channels) field over cells x cells, edges replicated.
+
+    The weave of a fabric (2 mm on a 0.8 mm grid) prints a fresh high-frequency pattern on every reading;
+    with some 1 700 episodes the critic memorises those patterns instead of learning from the contact's
+    size and load, which vary slowly across the pad.
+    """
+    if cells <= 1:
+        return field
+    f = np.asarray(field, dtype=np.float64)
+    h = cells // 2
+    pad = np.pad(f, ((h, cells - 1 - h), (h, cells - 1 - h), (0, 0)), mode="edge")
+    c = np.cumsum(np.cumsum(pad, axis=0), axis=1)
+    c = np.pad(c, ((1, 0), (1, 0), (0, 0)))
+    rows, cols = f.shape[:2]
+    s = c[cells:, cells:] - c[:rows, cells:] - c[cells:, :cols] + c[:rows, :cols]
+    return (s / (cells * cells)).astype(np.float32)
+
+
+def condition(field: np.ndarray, cfg: TactileConfig) -> np.ndarray:
+    """What every driver hands on: the field after the deadband, then the box filter."""
+    return smooth(deadband(field, cfg.deadband_mm), cfg.smooth_cells)
+
+
 def deadband(field: np.ndarray, threshold_mm: float) -> np.ndarray:
     """Soft-threshold a deformation field: values within +-threshold become 0, larger ones shrink by it.
 
@@ -44,6 +68,8 @@ class TactileConfig(StrictModel):
     """Which driver: sim (the compound-eye sensor driver is added later and imported lazily)."""
     max_age_s: float = 0.1
     """A frame older than this raises StaleData."""
+    smooth_cells: int = Field(3, ge=1, le=25)
+    """Side of the box filter the field is averaged over after the deadband, in cells (1: off)."""
     deadband_mm: float = Field(0.015, ge=0.0)
     """Deformations below this are sensor noise (3 sigma of the sim's): the field is soft-thresholded by it (0: off)."""
 

@@ -34,7 +34,7 @@ from hardware.tactile.base import (
     Finger,
     TactileCameraSpec,
     TactileFrame,
-    deadband,
+    condition,
 )
 
 log = logging.getLogger(__name__)
@@ -245,7 +245,7 @@ class CameraTactile:
         if self.cfg.refresh_when_open and self.is_open is not None and self.is_open():
             self.pipeline.set_reference([raw])
             self.refreshes += 1
-        return TactileFrame(raw, deadband(field, self.cfg.deadband_mm), stamp)
+        return TactileFrame(raw, condition(field, self.cfg), stamp)
 
     def close(self) -> None:
         self._cap.release()

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hardware.sim.world import SimWorld
-from hardware.tactile.base import Finger, TactileConfig, TactileFrame, deadband
+from hardware.tactile.base import Finger, TactileConfig, TactileFrame, condition
 
 
 class SimTactile:
@@ -21,7 +21,7 @@ class SimTactile:
         self.world.advance(1 / 60)
         field = self.world.tactile(self.finger)
         raw = np.clip(128.0 + field * 200.0, 0, 255).astype(np.uint8)
-        return TactileFrame(raw, deadband(field, self.cfg.deadband_mm), self.world.t)
+        return TactileFrame(raw, condition(field, self.cfg), self.world.t)
 
     def close(self) -> None:
         pass

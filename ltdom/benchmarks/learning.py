@@ -670,6 +670,7 @@ def run(
     def write(complete: bool) -> None:
         nonlocal result
         result = {**head, **aggregate(runs, opts.curve_bin), "complete": complete, "runs": runs}
+        result["targets"] = targets(result)
         if out is not None:
             out.parent.mkdir(parents=True, exist_ok=True)
             tmp = out.with_name(out.name + ".tmp")
@@ -767,4 +768,166 @@ def table(final: Mapping[str, Mapping[str, float]]) -> str:
     for v in variants:
         cells = [f"{final[v][s] * 100:.1f}" if s in final[v] else "" for s in cols]
         lines.append(f"| {v} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- the report
+
+UNSEEN_OBJECTS = ("coated_paper", "plastic_paper", "towel", "tshirt", "summer_fabric")
+"""The issue's unseen objects (Fig. 4): coated and plastic paper, hotel towel, T-shirt, summer fabric."""
+TILT_SCENARIOS = ("book@tilt30", "winter_fabric@tilt30")
+
+
+def _mean(doc: Mapping[str, Any], key: str, variant: str, objects: Sequence[str]) -> float | None:
+    row = doc.get(key, {}).get(variant)
+    if not row or any(o not in row for o in objects):
+        return None
+    return float(np.mean([row[o] for o in objects]))
+
+
+def targets(doc: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The issue's must-show comparisons on a ``bench learning`` JSON: target, measured, met.
+
+    Comparisons between variants average the training and unseen objects; a target whose variants or
+    scenarios are missing from the JSON is left out.
+    """
+    rows: list[dict[str, Any]] = []
+
+    def add(target: str, measured: str, met: bool) -> None:
+        rows.append({"target": target, "measured": measured, "met": bool(met)})
+
+    final = doc.get("final", {})
+    ours = final.get("ours")
+    if not ours or any(o not in ours for o in TRAIN_OBJECTS):
+        return rows
+    book, fabric = ours["book"], ours["winter_fabric"]
+    add(
+        "ours >= 90 % on printer paper (book) and winter fabric",
+        f"{book * 100:.1f} % / {fabric * 100:.1f} %",
+        book >= 0.9 and fabric >= 0.9,
+    )
+    train = float(np.mean([book, fabric]))
+    for o in (*UNSEEN_OBJECTS, *TILT_SCENARIOS):
+        if o in ours:
+            add(
+                f"ours on {o} within 15 points of its training-object mean ({train * 100:.1f} %)",
+                f"{ours[o] * 100:.1f} %",
+                ours[o] >= train - 0.15,
+            )
+    objs = (*TRAIN_OBJECTS, *UNSEEN_OBJECTS)
+    a600, sl600 = _mean(doc, "at_600", "ours", objs), _mean(doc, "at_600", "SL", objs)
+    if a600 is not None and sl600 is not None:
+        add(
+            "ours beats SL by >= 10 points after 600 episodes (training + unseen objects)",
+            f"{a600 * 100:.1f} vs {sl600 * 100:.1f}",
+            a600 - sl600 >= 0.10,
+        )
+    a, ov = _mean(doc, "final", "ours", objs), _mean(doc, "final", "OV", objs)
+    if a is not None and ov is not None:
+        add("ours beats OV by >= 15 points at the end", f"{a * 100:.1f} vs {ov * 100:.1f}", a - ov >= 0.15)
+        for v in ("NT", "NF"):
+            x = _mean(doc, "final", v, objs)
+            if x is not None:
+                add(
+                    f"{v} between OV and ours",
+                    f"{ov * 100:.1f} <= {x * 100:.1f} <= {a * 100:.1f}",
+                    ov <= x <= a,
+                )
+    na = _mean(doc, "final", "NA", objs)
+    if a is not None and na is not None:
+        add("NA below ours", f"{na * 100:.1f} vs {a * 100:.1f}", na < a)
+    share = doc.get("coarse_share", {}).get("ours", {})
+    if "printer_paper" in share and "winter_fabric" in share:
+        p, f = share["printer_paper"], share["winter_fabric"]
+        add(
+            "the outer loop picks coarse more often on paper than on fabric (paper: 44 % vs 13 %)",
+            f"{p * 100:.0f} % vs {f * 100:.0f} %",
+            p > f,
+        )
+    return rows
+
+
+REPORT_COLUMNS = (
+    *TRAIN_OBJECTS,
+    "printer_paper",
+    "coated_paper",
+    "plastic_paper",
+    "summer_fabric",
+    "towel",
+    "tshirt",
+    "hybrid_fabric",
+    "pancakes",
+    "book@tilt30",
+    "winter_fabric@tilt30",
+    "book@tilt60",
+    "winter_fabric@tilt60",
+    "book@small",
+    "book@large",
+    "towel@small",
+    "towel@large",
+    "tshirt@small",
+    "tshirt@large",
+)
+REPORT_MATERIALS = (
+    "printer_paper",
+    "winter_fabric",
+    "coated_paper",
+    "plastic_paper",
+    "summer_fabric",
+    "hotel_towel",
+    "cloth",
+)
+
+
+def report_markdown(doc: Mapping[str, Any], random_success: Mapping[str, float] | None = None) -> str:
+    """The tables of docs/results.md from a ``bench learning`` JSON (and the random policy's success)."""
+    runs = doc.get("runs", [])
+    final = doc.get("final", {})
+    order = list(dict.fromkeys(v for v in (*doc.get("variants", []), *final) if v in final))
+    present = {c for v in order for c in final[v]}
+    cols = [c for c in REPORT_COLUMNS if c in present] + sorted(present - set(REPORT_COLUMNS))
+
+    def pct(x: float | None) -> str:
+        return "" if x is None else f"{x * 100:.0f}"
+
+    def success(key: str, title: str) -> list[str]:
+        short = [c.replace("winter_fabric", "w_fabric").replace("printer_paper", "p_paper") for c in cols]
+        out = [f"**{title}** (success %, mean over the seeds listed)", ""]
+        out += ["| variant | seeds | " + " | ".join(short) + " |", "|---|---|" + "---:|" * len(cols)]
+        for v in order:
+            if v not in doc.get(key, {}):
+                continue
+            seeds = sorted(r["seed"] for r in runs if r["variant"] == v and (key == "final" or "at" in r))
+            row = doc[key][v]
+            out.append(
+                f"| {v} | {','.join(map(str, seeds))} | " + " | ".join(pct(row.get(c)) for c in cols) + " |"
+            )
+        if random_success is not None:
+            out.append("| random | - | " + " | ".join(pct(random_success.get(c)) for c in cols) + " |")
+        return out
+
+    if random_success is None:
+        random_success = doc.get("random")
+    lines = [*success("final", f"After {doc.get('episodes')} episodes"), ""]
+    lines += [*success("at_600", f"After {doc.get('at_episodes', 600)} episodes"), ""]
+    fail_cols = [c for c in (*TRAIN_OBJECTS, *UNSEEN_OBJECTS) if c in present]
+    lines += [f"**Failure kinds after {doc.get('episodes')} episodes** (0 layers / 2+ layers, %)", ""]
+    lines += ["| variant | " + " | ".join(fail_cols) + " |", "|---|" + "---:|" * len(fail_cols)]
+    for v in order:
+        f = doc.get("failures", {}).get(v, {})
+        cells = [f"{pct(f[c]['zero'])} / {pct(f[c]['multi'])}" if c in f else "" for c in fail_cols]
+        lines.append(f"| {v} | " + " | ".join(cells) + " |")
+    lines += ["", "**Share of coarse selections** (deterministic evaluation, by layer material, %)", ""]
+    lines += ["| variant | " + " | ".join(REPORT_MATERIALS) + " |", "|---|" + "---:|" * len(REPORT_MATERIALS)]
+    for v in order:
+        c = doc.get("coarse_share", {}).get(v, {})
+        lines.append(f"| {v} | " + " | ".join(pct(c.get(m)) for m in REPORT_MATERIALS) + " |")
+    lines += ["", "**Against the issue's targets**", "", "| target | measured | met |", "|---|---|---|"]
+    for t in targets(doc):
+        lines.append(f"| {t['target']} | {t['measured']} | {'yes' if t['met'] else '**no**'} |")
+    done: dict[str, list[int]] = {}
+    for r in runs:
+        done.setdefault(r["variant"], []).append(r["seed"])
+    lines += ["", "Runs done: " + ", ".join(f"{v} seeds {sorted(s)}" for v, s in done.items())]
+    lines[-1] += f"; complete: {doc.get('complete')}."
     return "\n".join(lines)

@@ -218,9 +218,29 @@ def bench_learning(
                 result["at_600"], plots / "heatmap_at.png", f"success % after {at} episodes ({n} seeds)"
             )
         plot_curves(result["curves"], plots / "training_curves.png", "training success, both cells")
-    from ltdom.benchmarks.learning import table
+    from ltdom.benchmarks.learning import report_markdown
 
-    print(table(result["final"]))
+    print(report_markdown(result))
+
+
+def bench_learning_report(
+    path: Annotated[Path, typer.Argument(help="A bench learning JSON (complete or not).")],
+    random: Annotated[
+        Path | None,
+        typer.Option(help="A JSON whose 'success' holds the random policy's success per scenario."),
+    ] = None,
+) -> None:
+    """Print the markdown tables of docs/results.md, the issue's targets included, from a bench learning JSON."""
+    import json
+
+    from ltdom.benchmarks.learning import report_markdown
+
+    try:
+        doc = json.loads(path.read_text())
+        rnd = json.loads(random.read_text())["success"] if random is not None else None
+        print(report_markdown(doc, rnd))
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise _fail(f"cannot read a bench learning report from {path}: {exc}") from None
 
 
 def bench_learner(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -22,6 +23,7 @@ from ltdom.benchmarks.learning import (
     load_scenarios,
     run,
     snapshot,
+    targets,
     train_variant,
     wilson,
 )
@@ -194,6 +196,50 @@ def test_bench_learning_json_has_the_figures(tmp_path: Path) -> None:
     assert doc["curves"]["ours"]["episodes"] == [4, 8, 12]
     assert set(doc["random"]) == {"book", "winter_fabric"}
     assert result["final"] == doc["final"]
+    assert doc["targets"] and doc["targets"][0]["target"].startswith("ours >= 90 %")
+    from ltdom.cli import app
+
+    res = CliRunner().invoke(app, ["bench", "learning-report", str(out)])
+    assert res.exit_code == 0 and "| ours | 0 |" in res.output and "Against the issue's targets" in res.output
+    bad = tmp_path / "bad.json"
+    bad.write_text("[1, 2")
+    res = CliRunner().invoke(app, ["bench", "learning-report", str(bad)])
+    assert res.exit_code != 0 and "cannot read a bench learning report" in res.output
+
+
+def test_targets_judge_each_comparison_as_the_issue_states_it() -> None:
+    objs = ("book", "winter_fabric", "coated_paper", "plastic_paper", "towel", "tshirt", "summer_fabric")
+
+    def row(train: float, unseen: float) -> dict[str, float]:
+        return {o: (train if o in ("book", "winter_fabric") else unseen) for o in objs} | {
+            "book@tilt30": unseen,
+            "winter_fabric@tilt30": unseen,
+        }
+
+    doc = {
+        "final": {
+            "ours": row(0.92, 0.80),
+            "OV": row(0.70, 0.60),
+            "NT": row(0.85, 0.70),
+            "NF": row(0.95, 0.9),
+        },
+        "at_600": {"ours": row(0.80, 0.60), "SL": row(0.70, 0.55)},
+        "coarse_share": {"ours": {"printer_paper": 0.4, "winter_fabric": 0.1}},
+    }
+
+    def met(doc: dict[str, Any], prefix: str) -> bool | None:
+        found = [t["met"] for t in targets(doc) if t["target"].startswith(prefix)]
+        return found[0] if found else None
+
+    assert met(doc, "ours >= 90 % on printer paper")
+    assert met(doc, "ours on tshirt within 15 points")  # 80 vs 92: 12 points
+    assert met(doc, "ours beats SL by >= 10 points") is False  # 6.4 points
+    assert met(doc, "ours beats OV by >= 15 points")  # 84.6 vs 63.6
+    assert met(doc, "NT between OV and ours") and met(doc, "NF between OV and ours") is False
+    assert met(doc, "the outer loop picks coarse more often on paper")
+    assert met(doc, "NA below ours") is None  # no NA runs: left out, not passed
+    doc["final"]["ours"]["book"] = 0.89
+    assert met(doc, "ours >= 90 % on printer paper") is False
 
 
 def test_a_checkpoint_deploys_to_an_actor_without_a_learner(tmp_path: Path) -> None:
