@@ -58,7 +58,9 @@ def test_tilt_loosens_layers() -> None:
 
 
 def test_sensors_inform() -> None:
-    info = rep.informativeness(60)  # at 30 per material the conditioned touch sat at the margin (0.83 vs 0.77)
+    info = rep.informativeness(
+        60
+    )  # at 30 per material the conditioned touch sat at the margin (0.83 vs 0.77)
     assert info["material_from_touch"] > info["material_from_depth"] + 0.1, info
     assert info["material_from_touch"] > 0.7, info
     assert info["layers_from_ft"] > 0.3 and info["contact_depth_from_ft"] > 0.6, info

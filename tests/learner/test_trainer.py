@@ -181,3 +181,15 @@ def test_every_variant_trains_and_round_trips(variant: str, tmp_path: Path) -> N
     assert loaded is not None
     probe = make_episode(seed=9).inner_obs
     np.testing.assert_allclose(loaded[0].act("inner", probe), sac.act("inner", probe), atol=1e-6)
+
+
+def test_entropy_target_is_per_action_dimension_and_never_positive() -> None:
+    from shared.config import ConfigError, load_config
+
+    sac = DualSAC(CFG)
+    assert sac.loops == ("outer", "inner")
+    torch.testing.assert_close(sac.target_entropy, torch.tensor([-0.25, -1.0]))  # 1-d outer, 4-d inner
+    sb3_auto = DualSAC(CFG.model_copy(update={"target_entropy_per_dim": -1.0}))
+    torch.testing.assert_close(sb3_auto.target_entropy, torch.tensor([-1.0, -4.0]))
+    with pytest.raises(ConfigError, match="target_entropy_per_dim"):
+        load_config(SACConfig, overrides={"target_entropy_per_dim": 0.5})
