@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Annotated, Literal, Protocol, runtime_checkable
 
+import cv2
 import numpy as np
 from pydantic import Field, model_validator
 
@@ -25,14 +26,8 @@ def smooth(field: np.ndarray, cells: int) -> np.ndarray:
     """
     if cells <= 1:
         return field
-    f = np.asarray(field, dtype=np.float64)
-    h = cells // 2
-    pad = np.pad(f, ((h, cells - 1 - h), (h, cells - 1 - h), (0, 0)), mode="edge")
-    c = np.cumsum(np.cumsum(pad, axis=0), axis=1)
-    c = np.pad(c, ((1, 0), (1, 0), (0, 0)))
-    rows, cols = f.shape[:2]
-    s = c[cells:, cells:] - c[:rows, cells:] - c[cells:, :cols] + c[:rows, :cols]
-    return (s / (cells * cells)).astype(np.float32)
+    f = np.ascontiguousarray(field, dtype=np.float32)
+    return np.asarray(cv2.blur(f, (cells, cells), borderType=cv2.BORDER_REPLICATE), dtype=np.float32)
 
 
 def condition(field: np.ndarray, cfg: TactileConfig) -> np.ndarray:

@@ -32,7 +32,7 @@ import torch
 from torch import nn
 
 from hardware.sim import physics as ph
-from shared.spaces import COARSE, FINE, OBS_SHAPES, aux_outer
+from shared.spaces import COARSE, FINE, aux_outer
 
 SENSOR_KEYS = ("vis", "ind", "thu", "pro")
 Feedback = Literal["full", "bandit", "critic"]
@@ -144,14 +144,10 @@ class Probe(nn.Module):
 
     def __init__(self, variant: str) -> None:
         super().__init__()
-        import gymnasium as gym
-
         from shared.networks import MultisensoryExtractor
+        from shared.spaces import observation_space
 
-        space = gym.spaces.Dict(
-            {k: gym.spaces.Box(-np.inf, np.inf, shape, np.float32) for k, shape in OBS_SHAPES.items()}
-        )
-        self.encoder = MultisensoryExtractor(space, variant=variant)
+        self.encoder = MultisensoryExtractor(observation_space(), variant=variant)
         self.head = nn.Linear(self.encoder.features_dim, N_ACTIONS)
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
@@ -164,14 +160,10 @@ class CriticProbe(nn.Module):
 
     def __init__(self, variant: str) -> None:
         super().__init__()
-        import gymnasium as gym
-
         from shared.networks import MultisensoryExtractor
+        from shared.spaces import observation_space
 
-        space = gym.spaces.Dict(
-            {k: gym.spaces.Box(-np.inf, np.inf, shape, np.float32) for k, shape in OBS_SHAPES.items()}
-        )
-        self.encoder = MultisensoryExtractor(space, variant=variant)
+        self.encoder = MultisensoryExtractor(observation_space(), variant=variant)
         self.head = nn.Sequential(nn.Linear(self.encoder.features_dim + 4, 64), nn.ReLU(), nn.Linear(64, 1))
         self.raw: torch.Tensor
         self.fine: torch.Tensor

@@ -60,3 +60,13 @@ def test_smooth_box_averages_and_damps_a_weave() -> None:
     inner = slice(2, -2)
     assert np.abs(smooth(weave, 3)[inner]).max() < 0.35 * np.abs(weave[inner]).max()  # a 2 mm weave
     assert smooth(f, 1) is f
+
+
+def test_conditioning_settings_are_validated_at_start_up() -> None:
+    import pytest
+
+    from shared.config import ConfigError, load_config
+
+    for bad in ({"deadband_mm": -0.01}, {"smooth_cells": 0}, {"smooth_cells": 26}, {"smooth_cells": "three"}):
+        with pytest.raises(ConfigError, match=next(iter(bad))):
+            load_config(TactileConfig, overrides=bad)
