@@ -13,6 +13,9 @@ with three differences that change no result:
   and multiplies by zero is skipped (the target critics are copied from the critics when exported);
 - the replay buffer is preallocated torch tensors, sampled with one index tensor.
 
+and one that does: the critics are trained on the executed grid cell (``shared.spaces.commanded_raw``), not
+on the raw sample that fell in it; SB3 would store the sample. docs/results.md ("Fifth session") measures it.
+
 Storing an episode also folds its sensors into the encoders' running input statistics (``RunningNorm``), which
 travel with the weights to the actors.
 """
@@ -55,7 +58,7 @@ from shared.policy import (
     build_policies,
 )
 from shared.policy import actor_arrays as _actor_arrays
-from shared.spaces import OBS_SHAPES
+from shared.spaces import OBS_SHAPES, commanded_raw
 
 CHECKPOINT_POINTER = "latest"
 STATE_FILE = "dual.pt"
@@ -109,8 +112,9 @@ class ReplayStore:
             self.inner_sensors[pos] = {k: torch.from_numpy(getattr(i, k).copy()) for k in SENSORS}
         self.aux["outer"][pos] = torch.from_numpy(o.aux)
         self.aux["inner"][pos] = torch.from_numpy(i.aux)
-        self.actions["outer"][pos] = torch.from_numpy(np.asarray(ep.outer_raw, dtype=np.float32).reshape(1))
-        self.actions["inner"][pos] = torch.from_numpy(np.asarray(ep.inner_raw, dtype=np.float32).reshape(4))
+        outer_a, inner_a = commanded_raw(ep.selection, ep.inner_raw)
+        self.actions["outer"][pos] = torch.from_numpy(outer_a)
+        self.actions["inner"][pos] = torch.from_numpy(inner_a)
         self.rewards[pos] = float(reward)
         self.episode_ids[pos] = ep.episode_id
         self.pos = (pos + 1) % self.capacity

@@ -163,5 +163,7 @@ class SACConfig(StrictModel):
     """Initial entropy coefficient of SB3's automatic tuning ("auto" starts at 1.0; "auto_0.1" at 0.1)."""
     target_entropy_per_dim: float = Field(-0.25, le=0.0)
     """Entropy target per action dimension (SB3's "auto" is -1: a near-deterministic one-step policy)."""
+    explore_uniform: float = Field(0.15, ge=0.0, le=1.0)
+    """Share of training actions drawn uniformly over [-1, 1] instead of from the policy (never in eval)."""
     seed: int = 0
     """Seed for network initialisation and sampling."""

@@ -107,6 +107,7 @@ class DualPolicy:
         for p in self.policies.values():
             p.set_training_mode(False)
         self.generator = torch.Generator().manual_seed(seed)
+        self.explore = cfg.explore_uniform
         self.version: int | None = None
 
     def load(self, params: PolicyParams) -> None:
@@ -144,7 +145,12 @@ class DualPolicy:
         self.version = params.version
 
     def act(self, loop: str, obs: Observation, deterministic: bool) -> np.ndarray:
-        """Raw action in [-1, 1] for one loop (SL's outer loop always answers the coarse, whole range)."""
+        """Raw action in [-1, 1] for one loop (SL's outer loop always answers the coarse, whole range).
+
+        In training a share ``explore_uniform`` of the answers is uniform over [-1, 1] instead: SAC's own
+        samples stay within a few cells of the mean, and a critic that never sees the other cells cannot
+        tell where the success window moves with the contact (docs/results.md, "Fifth session").
+        """
         if loop not in LOOPS:
             raise ValueError(f"unknown loop {loop!r}")
         if loop not in self.policies:
@@ -155,6 +161,9 @@ class DualPolicy:
             mean, log_std, _ = actor.get_action_dist_params(batch)
             noise = None if deterministic else torch.randn(mean.shape, generator=self.generator)
             action = squashed_gaussian(mean, log_std, noise)
+            if not deterministic and self.explore > 0.0:
+                if float(torch.rand((), generator=self.generator)) < self.explore:
+                    action = torch.rand(mean.shape, generator=self.generator) * 2.0 - 1.0
         return action.numpy().astype(np.float32).reshape(-1)
 
 

@@ -75,6 +75,10 @@ class Axis:
     def values(self) -> np.ndarray:
         return np.linspace(self.lo, self.hi, self.count)
 
+    def raw_of(self, value: float) -> float:
+        """The raw output in [-1, 1] that rescales exactly onto ``value`` (the inverse of the rescaling)."""
+        return float(np.clip(-1.0 + 2.0 * (value - self.lo) / (self.hi - self.lo), -1.0, 1.0))
+
     def quantize(self, raw: float) -> float:
         """Rescale raw in [-1, 1] onto [lo, hi] and snap to the nearest grid value."""
         r = float(np.clip(raw, -1.0, 1.0))
@@ -132,3 +136,30 @@ def discretize(raw_inner: np.ndarray, selection: Selection) -> Command:
     return Command(
         g.x_mm.quantize(raw[0]), g.z_mm.quantize(raw[1]), g.theta_deg.quantize(raw[2]), bool(raw[3] >= 0)
     )
+
+
+#: Raw outer output the critics see for each selection: the middle of its half of [-1, 1].
+SELECTION_RAW = {Selection.COARSE: -0.5, Selection.FINE: 0.5}
+
+
+def commanded_raw(selection: Selection | int, raw_inner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The raw actions of the grid cell that was executed: what the learner's critics are trained on.
+
+    The reward depends on the raw outputs only through select() and discretize(); a critic fed the sampled
+    raw values must learn that staircase from a few samples per cell and blurs each cell into its neighbours
+    (z cells are 1 mm on a success window about 2 mm wide). Fed the cell it learns the table itself, and
+    the actors still read it at their continuous outputs. Omega stays as sampled (it changes nothing).
+    """
+    sel = Selection(int(selection))
+    cmd = discretize(raw_inner, sel)
+    g = GRIDS[sel]
+    cell = np.array(
+        [
+            g.x_mm.raw_of(cmd.x_mm),
+            g.z_mm.raw_of(cmd.z_mm),
+            g.theta_deg.raw_of(cmd.theta_deg),
+            float(np.asarray(raw_inner, dtype=np.float64).reshape(-1)[3]),
+        ],
+        dtype=np.float32,
+    )
+    return np.array([SELECTION_RAW[sel]], dtype=np.float32), cell

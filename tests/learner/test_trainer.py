@@ -104,6 +104,22 @@ def test_positions_wrap_and_labels_rewrite_both_loops() -> None:
         sac.add(eps[0], float("nan"))
 
 
+def test_the_critics_are_fed_the_executed_cell_not_the_sample() -> None:
+    sac = DualSAC(CFG)
+    a, b = make_episode(seed=1), make_episode(seed=2)
+    # two samples in the same fine cell (x -7.5, z 0, theta 3), with different omegas
+    a = dataclasses.replace(a, selection=1, inner_raw=np.array([-0.9, 0.05, 0.95, 0.2], np.float32))
+    b = dataclasses.replace(b, selection=1, inner_raw=np.array([-0.7, -0.12, 0.88, -0.4], np.float32))
+    pa, pb = sac.add(a, 1.0), sac.add(b, 0.0)
+    inner = sac.buffer.actions["inner"]
+    np.testing.assert_allclose(inner[pa, :3].numpy(), [-1.0, 0.0, 1.0], atol=1e-6)
+    assert torch.equal(inner[pa, :3], inner[pb, :3])
+    assert float(inner[pa, 3]) == pytest.approx(0.2) and float(inner[pb, 3]) == pytest.approx(-0.4)
+    assert float(sac.buffer.actions["outer"][pa]) == 0.5
+    coarse = dataclasses.replace(a, selection=0)
+    assert float(sac.buffer.actions["outer"][sac.add(coarse, 0.0)]) == -0.5
+
+
 def test_a_label_changes_what_the_critic_learns() -> None:
     cfg = CFG.model_copy(update={"batch_size": 16, "learning_starts": 1})
     ep = make_episode(seed=5)

@@ -205,6 +205,31 @@ def test_actor_sampling_is_seeded_and_deterministic_mode_is_the_mean() -> None:
     assert np.all(np.abs(det) <= 1.0) and det.shape == (4,)
 
 
+def test_a_share_of_training_actions_is_uniform_and_evaluation_never_explores() -> None:
+    params = _params("ours", 1)
+    obs = make_episode(seed=1).inner_obs
+    sampled = DualPolicy(SACConfig(explore_uniform=0.0), seed=2)
+    mixed = DualPolicy(SACConfig(explore_uniform=0.5), seed=2)
+    for p in (sampled, mixed):
+        p.load(params)
+        log_std = p.policies["inner"].actor.log_std
+        assert isinstance(log_std, torch.nn.Linear)
+        with torch.no_grad():  # a policy that has converged: its own samples are its mean
+            log_std.weight.zero_()
+            log_std.bias.fill_(-20.0)
+    det = sampled.act("inner", obs, deterministic=True)
+    for _ in range(20):
+        np.testing.assert_array_equal(mixed.act("inner", obs, deterministic=True), det)
+    own = np.stack([sampled.act("inner", obs, deterministic=False) for _ in range(400)])
+    got = np.stack([mixed.act("inner", obs, deterministic=False) for _ in range(400)])
+    assert np.abs(own - det).max() < 1e-3
+    uniform = np.abs(got - det).max(axis=1) > 1e-3
+    assert 0.4 < uniform.mean() < 0.6
+    assert got[uniform].min() < -0.9 and got[uniform].max() > 0.9
+    with pytest.raises(ValueError):
+        SACConfig(explore_uniform=1.5)
+
+
 def test_single_loop_actor_always_selects_the_coarse_whole_range() -> None:
     from shared.spaces import Selection, select
 

@@ -15,12 +15,14 @@ from shared.spaces import (
     GRIDS,
     OBS_BOUND,
     OBS_SHAPES,
+    SELECTION_RAW,
     ActionGrid,
     Axis,
     Command,
     Selection,
     aux_inner,
     aux_outer,
+    commanded_raw,
     discretize,
     inner_action_space,
     observation_space,
@@ -225,3 +227,30 @@ def test_action_spaces() -> None:
 def test_action_grid_scaled() -> None:
     g = ActionGrid(Axis(-1.0, 1.0, 3), Axis(0.0, 2.0, 2), Axis(-4.0, 4.0, 5)).scaled(2.0)
     assert g == ActionGrid(Axis(-2.0, 2.0, 3), Axis(0.0, 4.0, 2), Axis(-8.0, 8.0, 5))
+
+
+@pytest.mark.parametrize("selection", list(Selection))
+def test_commanded_raw_is_the_cell_every_sample_in_it_maps_to(selection: Selection) -> None:
+    rng = np.random.default_rng(int(selection))
+    raws = rng.uniform(-1.0, 1.0, size=(4000, 4)).astype(np.float32)
+    by_cell: dict[tuple[float, ...], set[tuple[float, ...]]] = {}
+    for raw in raws:
+        outer, cell = commanded_raw(selection, raw)
+        assert select(float(outer[0])) is selection and float(outer[0]) == SELECTION_RAW[selection]
+        cmd = discretize(raw, selection)
+        assert discretize(cell, selection) == cmd  # the cell's raw executes the same command
+        assert cell[3] == raw[3]  # omega is passed through
+        by_cell.setdefault((cmd.x_mm, cmd.z_mm, cmd.theta_deg), set()).add(tuple(cell[:3].tolist()))
+    g = GRIDS[selection]
+    assert len(by_cell) == g.x_mm.count * g.z_mm.count * g.theta_deg.count
+    assert all(len(v) == 1 for v in by_cell.values())  # every sample of a cell gives one critic input
+
+
+def test_commanded_raw_of_the_grid_ends_and_centre() -> None:
+    _, lo = commanded_raw(Selection.FINE, np.array([-0.99, -0.95, -0.9, 0.3], dtype=np.float32))
+    np.testing.assert_allclose(lo, [-1.0, -1.0, -1.0, 0.3], atol=1e-6)
+    _, mid = commanded_raw(Selection.COARSE, np.array([0.1, 0.1, -0.1, -0.5], dtype=np.float32))
+    # coarse z has 7 values: raw 0.1 is the middle one; x and theta have 4: raw +-0.1 are 1/3 and -1/3
+    np.testing.assert_allclose(mid, [1 / 3, 0.0, -1 / 3, -0.5], atol=1e-6)
+    with pytest.raises(ValueError):
+        commanded_raw(Selection.FINE, np.array([0.0, 0.0, float("nan"), 0.0]))
