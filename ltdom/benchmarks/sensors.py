@@ -319,12 +319,33 @@ def _grid_raw(selection: int) -> np.ndarray:
     return np.stack([*cols, np.ones_like(g[0])], axis=1).astype(np.float32)
 
 
+FORCE_BANDS = 6
+"""Quantile bands of the F/T normal force sensed during the slip, for the per-band tables."""
+
+
+def _critic_values(critic: Any, obs: dict[str, torch.Tensor], selection: int) -> np.ndarray:
+    """The inner critic's min-of-two Q for every cell of one grid (the cells' rescaled raw values)."""
+    from shared.spaces import Selection, aux_inner
+
+    feats = critic.features_extractor({**obs, "aux": torch.from_numpy(aux_inner(Selection(selection))[None])})
+    a = torch.from_numpy(_grid_raw(selection))
+    x = torch.cat([feats.expand(len(a), -1), a], dim=1)
+    return torch.minimum(critic.q_networks[0](x), critic.q_networks[1](x))[:, 0].numpy()
+
+
 def checkpoint_report(path: Any, test: ProbeData) -> dict[str, Any]:
     """A trained checkpoint's deterministic choices on the probe's held-out trials, scored by the sim's odds.
 
-    Also: how many distinct actions it chooses (1 means it ignores its senses) and, for its inner critic,
-    the correlation across trials between its value and the true success probability of the same action
-    (near 0: the critic has not learned what the senses say about the outcome).
+    Also:
+    - how many distinct actions it chooses (1 means it ignores its senses);
+    - ``best_z_success``: the success it would have with the best z at its own x, theta and selection
+      (where this is far above ``success``, the policy loses on the press alone);
+    - ``critic_argmax_success``: the success of its inner critic's best cell over both grids (below
+      ``success``: the critic, not the actor, is what limits the policy);
+    - ``critic_state_corr``: for its inner critic, the correlation across trials between its value and the
+      true success probability of the same action (near 0: it has not learned what the senses say);
+    - ``by_force``: per band of the sensed F/T normal force, the z it plays against the best z, and its
+      critic's Q next to the true success over the z cells of its most played x and theta.
     """
     from pathlib import Path
 
@@ -338,23 +359,23 @@ def checkpoint_report(path: Any, test: ProbeData) -> dict[str, Any]:
         raise ValueError(f"no checkpoint at {path}")
     sac, _ = loaded
     pol = sac.policies
-    choices, q_rows = [], []
+    critic = pol["inner"].critic
+    selections = (1, 0) if "outer" in pol else (0,)
+    choices, q_rows, q_both = [], [], []
     for i in range(len(test)):
         sensed = {k: np.ascontiguousarray(v[i]) for k, v in test.obs.items()}
         sel = select(float(sac.act("outer", Observation(**sensed, aux=aux_outer()))[0]))
         cmd = discretize(sac.act("inner", Observation(**sensed, aux=aux_inner(sel))), sel)
         obs = {k: torch.from_numpy(v[None]) for k, v in sensed.items()}
+        g = GRIDS[0] if sel is Selection.FINE else GRIDS[1]
+        j = int(np.argmin((g[0] - cmd.x_mm) ** 2 + (g[1] - cmd.z_mm) ** 2 + (g[2] - cmd.theta_deg) ** 2))
+        choices.append(j + (0 if sel is Selection.FINE else N_FINE))
         with torch.no_grad():
-            g = GRIDS[0] if sel is Selection.FINE else GRIDS[1]
-            j = int(np.argmin((g[0] - cmd.x_mm) ** 2 + (g[1] - cmd.z_mm) ** 2 + (g[2] - cmd.theta_deg) ** 2))
-            choices.append(j + (0 if sel is Selection.FINE else N_FINE))
-            critic = pol["inner"].critic
-            probe_sel = Selection.FINE if "outer" in pol else Selection.COARSE
-            feats = critic.features_extractor({**obs, "aux": torch.from_numpy(aux_inner(probe_sel)[None])})
-            a = torch.from_numpy(_grid_raw(int(probe_sel)))
-            x = torch.cat([feats.expand(len(a), -1), a], dim=1)
-            q = torch.minimum(critic.q_networks[0](x), critic.q_networks[1](x))[:, 0]
-            q_rows.append(q.numpy())
+            qs = {s: _critic_values(critic, obs, s) for s in selections}
+        q_rows.append(qs[selections[0]])
+        q_both.append(
+            np.concatenate([qs.get(1, np.full(N_FINE, -np.inf)), qs.get(0, np.full(N_FINE, -np.inf))])
+        )
     choice = np.asarray(choices)
     out = score(choice, test)
     out["distinct_actions"] = len(set(choices))
@@ -366,5 +387,58 @@ def checkpoint_report(path: Any, test: ProbeData) -> dict[str, Any]:
         if p_all[:, a].std() > 0.05 and q_all[:, a].std() > 1e-6
     ]
     out["critic_state_corr"] = round(float(np.mean(corr)), 4) if corr else None
+    out["critic_argmax_success"] = round(
+        float(test.p_one[np.arange(len(test)), np.asarray(q_both).argmax(axis=1)].mean()), 4
+    )
+    out.update(_press_analysis(choice, np.asarray(q_both), test))
     out["variant"] = sac.variant.value
     return out
+
+
+def _press_analysis(choice: np.ndarray, q_both: np.ndarray, test: ProbeData) -> dict[str, Any]:
+    """best_z_success and the per-force-band tables of checkpoint_report."""
+    xs, zs, ts = (np.concatenate([GRIDS[0][k], GRIDS[1][k]]) for k in range(3))
+    fine = np.arange(2 * N_FINE) < N_FINE
+    same_column = (
+        (xs[None, :] == xs[choice][:, None])
+        & (ts[None, :] == ts[choice][:, None])
+        & (fine[None, :] == fine[choice][:, None])
+    )  # (trials, cells): the z cells at each trial's own x, theta and selection
+    p_col = np.where(same_column, test.p_one, -1.0)
+    best_cell = p_col.argmax(axis=1)
+    rows = np.arange(len(test))
+    # the most played column, for the Q-against-p curves
+    keys = list(zip(xs[choice], ts[choice], fine[choice], strict=True))
+    x0, t0, f0 = max(set(keys), key=keys.count)
+    col = np.flatnonzero((xs == x0) & (ts == t0) & (fine == f0))
+    col = col[np.argsort(zs[col])]
+    force = test.obs["pro"][:, 2]
+    bands = []
+    for idx in np.array_split(np.argsort(force, kind="stable"), FORCE_BANDS):
+        if len(idx) == 0:
+            continue
+        bands.append(
+            {
+                "force_n": [round(float(force[idx].min()), 3), round(float(force[idx].max()), 3)],
+                "trials": len(idx),
+                "z_played_mm": round(float(zs[choice[idx]].mean()), 2),
+                "z_best_mm": round(float(zs[best_cell[idx]].mean()), 2),
+                "success": round(float(test.p_one[idx, choice[idx]].mean()), 4),
+                "best_z_success": round(float(test.p_one[idx, best_cell[idx]].mean()), 4),
+                "q": [round(float(v), 3) for v in q_both[idx][:, col].mean(axis=0)],
+                "p": [round(float(v), 3) for v in test.p_one[idx][:, col].mean(axis=0)],
+            }
+        )
+    best_p = test.p_one[rows, best_cell]
+    mats = np.asarray(test.material)
+    return {
+        "best_z_success": round(float(best_p.mean()), 4),
+        "best_z_per_material": {
+            m: round(float(best_p[mats == m].mean()), 4) for m in sorted(set(test.material))
+        },
+        "by_force": {
+            "column": {"x_mm": float(x0), "theta_deg": float(t0), "selection": "fine" if f0 else "coarse"},
+            "z_mm": [float(v) for v in zs[col]],
+            "bands": bands,
+        },
+    }

@@ -323,6 +323,45 @@ def bench_sensors(
     rows = [("oracle", result["oracle"]), ("best fixed action", result["fixed_best"])]
     rows += list(result["variants"].items())
     rows += [(Path(k).name, r) for k, r in result.get("checkpoints", {}).items()]
+    con = Console()
     for name, r in rows:
         per = ", ".join(f"{m} {v:.3f}" for m, v in r["per_material"].items())
-        Console().print(f"{name:18s} {r['success']:.3f}  ({per})")
+        con.print(f"{name:18s} {r['success']:.3f}  ({per})")
+    for path, r in result.get("checkpoints", {}).items():
+        _print_press(con, path, r)
+
+
+def _print_press(con: Console, path: str, r: dict[str, Any]) -> None:
+    """A checkpoint's press analysis: what it plays against the best z, per band of sensed force."""
+    from rich.table import Table
+
+    bf = r["by_force"]
+    col = bf["column"]
+    con.print(
+        f"{path}: success {r['success']:.3f}, with the best z at its x/theta/selection "
+        f"{r['best_z_success']:.3f}, its critic's argmax {r['critic_argmax_success']:.3f}"
+    )
+    played = Table(title="z played against the best z, per band of the F/T normal force")
+    for c in ("f_gamma N", "z played mm", "z best mm", "success", "with best z"):
+        played.add_column(c, justify="right")
+    curves = Table(
+        title=f"critic Q and true p over z at x {col['x_mm']} mm, theta {col['theta_deg']} deg, "
+        f"{col['selection']}"
+    )
+    curves.add_column("f_gamma N")
+    curves.add_column("")
+    for z in bf["z_mm"]:
+        curves.add_column(f"z {z:g}", justify="right")
+    for b in bf["bands"]:
+        band = f"{b['force_n'][0]:.2f}-{b['force_n'][1]:.2f}"
+        played.add_row(
+            band,
+            f"{b['z_played_mm']:.1f}",
+            f"{b['z_best_mm']:.1f}",
+            f"{b['success']:.2f}",
+            f"{b['best_z_success']:.2f}",
+        )
+        curves.add_row(band, "Q", *(f"{q:.2f}" for q in b["q"]))
+        curves.add_row("", "p", *(f"{p:.2f}" for p in b["p"]))
+    con.print(played)
+    con.print(curves)

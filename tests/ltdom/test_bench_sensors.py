@@ -108,8 +108,40 @@ def test_a_checkpoints_choices_are_scored_on_the_same_trials(tmp_path: Path, var
     assert r["variant"] == variant and 1 <= r["distinct_actions"] <= 10
     assert 0.0 <= r["success"] <= float(data.p_one.max(axis=1).mean()) + 1e-9
     assert r["coarse_share"]["book"] == (1.0 if variant == "SL" else r["coarse_share"]["book"])
+    oracle = float(data.p_one.max(axis=1).mean())
+    # the best z at its own x, theta and selection can only add to its choice, and never beats the oracle
+    assert r["success"] - 1e-4 <= r["best_z_success"] <= oracle + 1e-4
+    assert 0.0 <= r["critic_argmax_success"] <= oracle + 1e-4
+    assert r["best_z_per_material"] == {"book": r["best_z_success"]}
+    bf = r["by_force"]
+    assert len(bf["z_mm"]) == 7 and bf["z_mm"] == sorted(bf["z_mm"])
+    bands = bf["bands"]
+    assert sum(b["trials"] for b in bands) == len(data)
+    weighted = sum(b["success"] * b["trials"] for b in bands) / len(data)
+    assert weighted == pytest.approx(r["success"], abs=2e-3)
+    force = sorted(data.obs["pro"][:, 2].tolist())
+    assert bands[0]["force_n"][0] == pytest.approx(force[0], abs=1e-3)
+    assert bands[-1]["force_n"][1] == pytest.approx(force[-1], abs=1e-3)
+    for b in bands:
+        assert b["success"] <= b["best_z_success"] + 1e-4 and len(b["q"]) == len(b["p"]) == 7
+        assert all(0.0 <= p <= 1.0 for p in b["p"])
     with pytest.raises(ValueError, match="no checkpoint"):
         checkpoint_report(tmp_path / "missing", data)
+
+
+def test_the_cli_prints_a_checkpoints_press_tables(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from learner.trainer import DualSAC
+    from ltdom.cli import app
+    from shared.config import SACConfig
+
+    DualSAC(SACConfig(seed=2)).save(tmp_path / "ck", {"param_version": 1})
+    args = ["bench", "sensors", "--materials", "book", "--trials", "24", "--variants", ""]
+    res = CliRunner().invoke(app, [*args, "--checkpoint", str(tmp_path / "ck")], env={"COLUMNS": "160"})
+    assert res.exit_code == 0, res.output
+    assert "with the best z at its x/theta/selection" in res.output and "z played" in res.output
+    assert res.output.count(" Q ") == 1 + 6 and "z -3" in res.output  # the title, one row per band
 
 
 def test_the_cli_writes_the_json_and_refuses_bad_overrides_in_one_message(tmp_path: Path) -> None:
