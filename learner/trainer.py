@@ -158,6 +158,8 @@ class DualSAC:
             [cfg.target_entropy_per_dim * float(get_action_dim(action_spaces()[loop])) for loop in self.loops]
         )
         self.buffer = ReplayStore(cfg.buffer_size)
+        shifts = (("vis", cfg.augment_depth_px), ("ind", cfg.augment_touch_px), ("thu", cfg.augment_touch_px))
+        self._shifts = [(k, p) for k, p in shifts if p > 0 and k in self.spec.sensors]
         self.generator = torch.Generator().manual_seed(cfg.seed)
         self._updates = 0
         self.last_losses: dict[str, float] = {}
@@ -242,9 +244,25 @@ class DualSAC:
             tok = ext.sensor_tokens(inner)
         return ext.fuse(tok, aux if self.spec.dual else None)
 
+    def _shifted(self, sensors: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """DrQ's random shift: each image padded by replicating its border, then cropped back at random."""
+        out = dict(sensors)
+        for key, pad in self._shifts:
+            x = sensors[key]
+            n, _, h, w = x.shape
+            padded = F.pad(x, (pad, pad, pad, pad), mode="replicate")
+            offsets = torch.randint(0, 2 * pad + 1, (n, 2), generator=self.generator).tolist()
+            out[key] = torch.stack(
+                [padded[i, :, dy : dy + h, dx : dx + w] for i, (dy, dx) in enumerate(offsets)]
+            )
+        return out
+
     def _step(self) -> dict[str, torch.Tensor]:
         buf, b = self.buffer, self.cfg.batch_size
         sensors, inner, idx = self._batch()
+        if self._shifts:
+            sensors = self._shifted(sensors)
+            inner = self._shifted(inner) if inner is not None else None
         aux = torch.cat([buf.aux[loop][idx] for loop in self.loops])
         actions = {loop: buf.actions[loop][idx] for loop in self.loops}
         reward = buf.rewards[idx][:, None]

@@ -165,5 +165,9 @@ class SACConfig(StrictModel):
     """Entropy target per action dimension (SB3's "auto" is -1: a near-deterministic one-step policy)."""
     explore_uniform: float = Field(0.15, ge=0.0, le=1.0)
     """Share of training actions drawn uniformly over [-1, 1] instead of from the policy (never in eval)."""
+    augment_depth_px: int = Field(0, ge=0, le=8)
+    """Random-shift augmentation (DrQ) of the depth crop in every gradient step, in pixels (0: off)."""
+    augment_touch_px: int = Field(0, ge=0, le=6)
+    """Random-shift augmentation of both fingertip fields in every gradient step, in taxels (0: off)."""
     seed: int = 0
     """Seed for network initialisation and sampling."""

@@ -527,6 +527,26 @@ class BenchOptions:
     sac: SACConfig = field(default_factory=SACConfig)
 
 
+def sac_settings(pairs: Sequence[str]) -> SACConfig:
+    """``SACConfig`` from ``KEY=VALUE`` strings (values read as YAML scalars); a bad one is a ValueError."""
+    from pydantic import ValidationError
+
+    values: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, raw = pair.partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--sac {pair!r}: expected KEY=VALUE")
+        if key.strip() not in SACConfig.model_fields:
+            raise ValueError(f"--sac {pair!r}: SACConfig has no field {key.strip()!r}")
+        values[key.strip()] = yaml.safe_load(raw)
+    try:
+        return SACConfig(**values)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(x) for x in first["loc"])
+        raise ValueError(f"--sac {where}: {first['msg']}") from None
+
+
 def _mean_over(runs: list[dict[str, Any]], key: str) -> dict[str, dict[str, float]]:
     out: dict[str, dict[str, list[float]]] = {}
     for r in runs:
@@ -644,7 +664,13 @@ def run(
     opts.scenarios = scenarios
     runs: list[dict[str, Any]] = []
     if resume and out is not None and out.exists():
-        runs = json.loads(out.read_text()).get("runs", [])
+        previous = json.loads(out.read_text())
+        stored = SACConfig.model_validate(previous.get("sac", {})).model_dump()
+        if stored != opts.sac.model_dump():
+            raise ValueError(
+                f"{out} was made with other SAC settings; resume with the same --sac or a new --out"
+            )
+        runs = previous.get("runs", [])
     done = {(r["variant"], r["seed"]) for r in runs}
     head = {
         "benchmark": "learning",

@@ -183,11 +183,22 @@ def bench_learning(
     jobs: Annotated[
         int, typer.Option(min=1, help="Runs in parallel, one process (one torch thread) each.")
     ] = 1,
+    sac: Annotated[
+        list[str] | None,
+        typer.Option("--sac", help="SAC setting KEY=VALUE (repeatable), e.g. augment_depth_px=2."),
+    ] = None,
 ) -> None:
     """Train each variant from scratch in simulation (two cells, one learner) and evaluate it."""
     import torch
 
-    from ltdom.benchmarks.learning import BenchOptions, load_scenarios, plot_curves, plot_heatmap, run
+    from ltdom.benchmarks.learning import (
+        BenchOptions,
+        load_scenarios,
+        plot_curves,
+        plot_heatmap,
+        run,
+        sac_settings,
+    )
     from shared.config import ConfigError
     from shared.networks import parse_variant
 
@@ -195,6 +206,7 @@ def bench_learning(
     try:
         vs = [parse_variant(v) for v in variants.split(",") if v.strip()]
         scns = load_scenarios(scenario) if scenario is not None else None
+        sac_cfg = sac_settings(sac or [])
     except (ValueError, ConfigError) as exc:
         raise _fail(str(exc)) from None
     opts = BenchOptions(
@@ -206,8 +218,12 @@ def bench_learning(
         scenarios=scns,
         scenario_file=scenario,
         checkpoint_dir=checkpoints,
+        sac=sac_cfg,
     )
-    result = run(opts, out, log=lambda m: err.print(m), resume=resume, jobs=jobs)
+    try:
+        result = run(opts, out, log=lambda m: err.print(m), resume=resume, jobs=jobs)
+    except ValueError as exc:
+        raise _fail(str(exc)) from None
     if plots is not None:
         n = result["seeds"]
         plot_heatmap(

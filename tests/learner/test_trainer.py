@@ -15,6 +15,7 @@ from stable_baselines3.common.distributions import SquashedDiagGaussianDistribut
 from learner.trainer import DualSAC, squashed_sample
 from shared.config import SACConfig
 from shared.messages import Observation
+from shared.spaces import OBS_SHAPES
 from tests.conftest import make_episode
 
 
@@ -118,6 +119,30 @@ def test_the_critics_are_fed_the_executed_cell_not_the_sample() -> None:
     assert float(sac.buffer.actions["outer"][pa]) == 0.5
     coarse = dataclasses.replace(a, selection=0)
     assert float(sac.buffer.actions["outer"][sac.add(coarse, 0.0)]) == -0.5
+
+
+def test_random_shift_moves_each_image_within_its_pad_and_only_when_asked() -> None:
+    sac = DualSAC(CFG.model_copy(update={"augment_depth_px": 2, "augment_touch_px": 1}))
+    g = torch.Generator().manual_seed(3)
+    batch = {k: torch.rand((32, *OBS_SHAPES[k]), generator=g) for k in ("vis", "ind", "thu", "pro")}
+    out = sac._shifted(batch)
+    assert torch.equal(out["pro"], batch["pro"])
+    moved = 0
+    for key, pad in (("vis", 2), ("ind", 1), ("thu", 1)):
+        assert out[key].shape == batch[key].shape
+        padded = torch.nn.functional.pad(batch[key], (pad,) * 4, mode="replicate")
+        h, w = batch[key].shape[-2:]
+        for i in range(32):
+            crops = [
+                (dy, dx)
+                for dy in range(2 * pad + 1)
+                for dx in range(2 * pad + 1)
+                if torch.equal(out[key][i], padded[i, :, dy : dy + h, dx : dx + w])
+            ]
+            assert len(crops) == 1, f"{key}[{i}] is not one crop of its padded image"
+            moved += crops[0] != (pad, pad)
+    assert moved > 0.5 * 96  # most images move: the shift is drawn, not fixed at the centre
+    assert DualSAC(CFG)._shifts == []
 
 
 def test_a_label_changes_what_the_critic_learns() -> None:

@@ -22,6 +22,7 @@ from ltdom.benchmarks.learning import (
     evaluate,
     load_scenarios,
     run,
+    sac_settings,
     snapshot,
     targets,
     train_variant,
@@ -205,6 +206,28 @@ def test_bench_learning_json_has_the_figures(tmp_path: Path) -> None:
     bad.write_text("[1, 2")
     res = CliRunner().invoke(app, ["bench", "learning-report", str(bad)])
     assert res.exit_code != 0 and "cannot read a bench learning report" in res.output
+
+
+def test_bench_learning_takes_sac_settings_and_resumes_only_with_the_same(tmp_path: Path) -> None:
+    cfg = sac_settings(["augment_depth_px=2", "explore_uniform=0.3", "net_arch=[32]"])
+    assert (cfg.augment_depth_px, cfg.explore_uniform, cfg.net_arch) == (2, 0.3, [32])
+    for bad, says in (
+        ("augment_depth_px", "expected KEY=VALUE"),
+        ("learning_rte=0.1", "no field 'learning_rte'"),
+        ("augment_depth_px=-1", "augment_depth_px"),
+    ):
+        with pytest.raises(ValueError, match=says):
+            sac_settings([bad])
+    from ltdom.cli import app
+
+    out = tmp_path / "learning.json"
+    out.write_text(json.dumps({"sac": SACConfig().model_dump(), "runs": []}))
+    res = CliRunner().invoke(
+        app, ["bench", "learning", "--out", str(out), "--resume", "--sac", "augment_depth_px=2"]
+    )
+    assert res.exit_code == 2 and "other SAC settings" in res.output
+    res = CliRunner().invoke(app, ["bench", "learning", "--sac", "gamma=2"])
+    assert res.exit_code == 2 and "--sac gamma" in res.output
 
 
 def test_targets_judge_each_comparison_as_the_issue_states_it() -> None:
