@@ -249,12 +249,14 @@ class DualSAC:
         out = dict(sensors)
         for key, pad in self._shifts:
             x = sensors[key]
-            n, _, h, w = x.shape
+            n, c, h, w = x.shape
             padded = F.pad(x, (pad, pad, pad, pad), mode="replicate")
-            offsets = torch.randint(0, 2 * pad + 1, (n, 2), generator=self.generator).tolist()
-            out[key] = torch.stack(
-                [padded[i, :, dy : dy + h, dx : dx + w] for i, (dy, dx) in enumerate(offsets)]
-            )
+            offsets = torch.randint(0, 2 * pad + 1, (n, 2), generator=self.generator)
+            rows = (offsets[:, 0, None] + torch.arange(h))[:, None, :, None]
+            cols = (offsets[:, 1, None] + torch.arange(w))[:, None, None, :]
+            out[key] = padded[
+                torch.arange(n)[:, None, None, None], torch.arange(c)[None, :, None, None], rows, cols
+            ]
         return out
 
     def _step(self) -> dict[str, torch.Tensor]:
