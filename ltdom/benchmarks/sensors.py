@@ -204,12 +204,15 @@ def fit(
     feedback: Feedback = "full",
     batch: int = 64,
     lr: float = 1e-3,
+    on_epoch: Callable[[int, Probe | CriticProbe], None] | None = None,
+    freeze_encoder_after: int = 0,
 ) -> Probe | CriticProbe:
     """Fit a variant's probe. ``full``: regress every action's success probability (what the senses could
     tell at best); ``bandit``: one uniformly random action per trial and its sampled 0/1 outcome, binary
     cross-entropy on that action only (what an RL agent exploring uniformly gets from the same trials);
     ``critic``: the same outcomes, fitted by a CriticProbe with SAC's critic loss (MSE), which can share what
-    it learns between neighbouring actions as the policy's critic does."""
+    it learns between neighbouring actions as the policy's critic does. ``on_epoch(done, model)`` is called
+    after every pass; ``freeze_encoder_after`` > 0 trains only the head after that many passes."""
     torch.manual_seed(seed)
     model: Probe | CriticProbe = CriticProbe(variant) if feedback == "critic" else Probe(variant)
     rng = np.random.default_rng(seed)
@@ -222,7 +225,10 @@ def fit(
     outcome = (
         torch.from_numpy(rng.random(len(train)).astype(np.float32)) < target[torch.arange(len(train)), taken]
     ).float()
-    for _ in range(epochs):
+    for done in range(1, epochs + 1):
+        if done == freeze_encoder_after + 1 and freeze_encoder_after > 0:
+            for p in model.encoder.parameters():
+                p.requires_grad_(False)  # Adam skips parameters without a gradient
         order = rng.permutation(len(train))
         for i in range(0, len(order), batch):
             idx = order[i : i + batch]
@@ -237,7 +243,15 @@ def fit(
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
+        if on_epoch is not None:
+            on_epoch(done, model)
     return model.eval()
+
+
+def _choices(model: Probe | CriticProbe, test: ProbeData) -> np.ndarray:
+    """The action each test trial's prediction ranks first."""
+    with torch.no_grad():
+        return np.argmax(model(_tensors(test)).numpy(), axis=1)
 
 
 def score(choice: np.ndarray, test: ProbeData) -> dict[str, Any]:
@@ -264,8 +278,18 @@ def run(
     overrides: Overrides | None = None,
     checkpoints: Sequence[Any] = (),
     progress: Callable[[str], None] | None = None,
+    curve_epochs: Sequence[int] = (),
+    freeze_encoder_after: int = 0,
 ) -> dict[str, Any]:
-    """Collect, fit each variant, and compare with the oracle and the best fixed action on held-out trials."""
+    """Collect, fit each variant, and compare with the oracle and the best fixed action on held-out trials.
+
+    ``curve_epochs``: also score each probe on the held-out trials after these passes (``by_epoch``), which
+    shows whether it generalises worse the longer it trains on the same outcomes; ``freeze_encoder_after``
+    tells whether the encoder or the head is what keeps fitting them.
+    """
+    bad = [e for e in curve_epochs if not 1 <= e <= epochs]
+    if bad:
+        raise ValueError(f"curve epochs must lie in 1..{epochs} (the probe's passes), got {bad}")
     torch.set_num_threads(max(1, torch.get_num_threads()))
     t0 = time.perf_counter()
     with material_overrides(overrides):
@@ -283,6 +307,8 @@ def run(
         "trials_per_material": trials,
         "test_trials": len(test),
         "feedback": feedback,
+        "epochs": epochs,
+        "freeze_encoder_after": freeze_encoder_after,
         "sim": sim or {},
         "material_overrides": {k: dict(v) for k, v in (overrides or {}).items()},
         "oracle": score(np.argmax(test.p_one, axis=1), test),
@@ -290,15 +316,32 @@ def run(
         "variants": {},
         "collect_s": round(collect_s, 1),
     }
+    wanted = set(curve_epochs)
     for v in variants:
         t1 = time.perf_counter()
-        model = fit(v, train, epochs, seed, feedback)
-        with torch.no_grad():
-            pred = model(_tensors(test)).numpy()
+        by_epoch: dict[str, dict[str, Any]] = {}
+
+        def at_epoch(
+            done: int, model: Probe | CriticProbe, into: dict[str, dict[str, Any]] = by_epoch
+        ) -> None:
+            if done in wanted:
+                into[str(done)] = score(_choices(model, test), test)
+
+        model = fit(
+            v,
+            train,
+            epochs,
+            seed,
+            feedback,
+            on_epoch=at_epoch if wanted else None,
+            freeze_encoder_after=freeze_encoder_after,
+        )
         result["variants"][v] = {
-            **score(np.argmax(pred, axis=1), test),
+            **score(_choices(model, test), test),
             "fit_s": round(time.perf_counter() - t1, 1),
         }
+        if wanted:
+            result["variants"][v]["by_epoch"] = by_epoch
         if progress is not None:
             progress(f"{v}: {result['variants'][v]['success']:.3f}")
     if checkpoints:
@@ -344,6 +387,9 @@ def checkpoint_report(path: Any, test: ProbeData) -> dict[str, Any]:
       ``success``: the critic, not the actor, is what limits the policy);
     - ``critic_state_corr``: for its inner critic, the correlation across trials between its value and the
       true success probability of the same action (near 0: it has not learned what the senses say);
+    - ``actor_live_features`` / ``critic_live_features``: how many of the encoder's 64 features are non-zero
+      on some held-out trial (0 for the actor: it outputs one constant action and no gradient can reach its
+      encoder again);
     - ``by_force``: per band of the sensed F/T normal force, the z it plays against the best z, and its
       critic's Q next to the true success over the z cells of its most played x and theta.
     """
@@ -391,6 +437,10 @@ def checkpoint_report(path: Any, test: ProbeData) -> dict[str, Any]:
         float(test.p_one[np.arange(len(test)), np.asarray(q_both).argmax(axis=1)].mean()), 4
     )
     out.update(_press_analysis(choice, np.asarray(q_both), test))
+    with torch.no_grad():
+        obs = _tensors(test)
+        for name, ext in (("actor", sac.actor_ext), ("critic", sac.critic_ext)):
+            out[f"{name}_live_features"] = int((ext(obs).abs().amax(dim=0) > 0).sum())
     out["variant"] = sac.variant.value
     return out
 

@@ -303,6 +303,13 @@ def bench_sensors(
         list[Path] | None,
         typer.Option(help="Also score a trained checkpoint's choices on the same trials (repeatable)."),
     ] = None,
+    curve_epochs: Annotated[
+        str,
+        typer.Option(help="Also score each probe after these passes, comma-separated (e.g. 10,30,190)."),
+    ] = "",
+    freeze_encoder_after: Annotated[
+        int, typer.Option(min=0, help="Train only each probe's head after this many passes (0: never).")
+    ] = 0,
 ) -> None:
     """What each sense can add in the simulated cell: each variant's encoder fitted to the sim's action values.
 
@@ -321,6 +328,12 @@ def bench_sensors(
         raise typer.BadParameter("feedback must be full, bandit or critic", param_hint="--feedback")
     names = [parse_variant(v.strip()).value for v in variants.split(",") if v.strip()]
     try:
+        curve = [int(e) for e in curve_epochs.split(",") if e.strip()]
+    except ValueError:
+        raise typer.BadParameter(
+            f"expected comma-separated integers, got {curve_epochs!r}", param_hint="--curve-epochs"
+        ) from None
+    try:
         result = run(
             materials=[m.strip() for m in materials.split(",") if m.strip()],
             trials=trials,
@@ -330,8 +343,10 @@ def bench_sensors(
             feedback=feedback,  # type: ignore[arg-type]
             overrides=overrides,
             checkpoints=checkpoint or [],
+            curve_epochs=curve,
+            freeze_encoder_after=freeze_encoder_after,
         )
-    except ValueError as exc:  # an unknown object, material or field
+    except ValueError as exc:  # an unknown object, material or field, or curve epochs out of range
         raise typer.BadParameter(str(exc).splitlines()[0]) from None
     write_json(result, out, as_json)
     if as_json:
@@ -343,6 +358,9 @@ def bench_sensors(
     for name, r in rows:
         per = ", ".join(f"{m} {v:.3f}" for m, v in r["per_material"].items())
         con.print(f"{name:18s} {r['success']:.3f}  ({per})")
+        for done, e in r.get("by_epoch", {}).items():
+            per = ", ".join(f"{m} {v:.3f}" for m, v in e["per_material"].items())
+            con.print(f"{'':18s} after {done} passes: {e['success']:.3f}  ({per})")
     for path, r in result.get("checkpoints", {}).items():
         _print_press(con, path, r)
 

@@ -113,6 +113,8 @@ def test_a_checkpoints_choices_are_scored_on_the_same_trials(tmp_path: Path, var
     assert r["success"] - 1e-4 <= r["best_z_success"] <= oracle + 1e-4
     assert 0.0 <= r["critic_argmax_success"] <= oracle + 1e-4
     assert r["best_z_per_material"] == {"book": r["best_z_success"]}
+    # a fresh policy's readout is alive; the count is of the 64 features
+    assert 0 < r["actor_live_features"] <= 64 and 0 < r["critic_live_features"] <= 64
     bf = r["by_force"]
     assert len(bf["z_mm"]) == 7 and bf["z_mm"] == sorted(bf["z_mm"])
     bands = bf["bands"]
@@ -160,3 +162,67 @@ def test_the_cli_writes_the_json_and_refuses_bad_overrides_in_one_message(tmp_pa
     for bad in ("printer_paper.depth_bias_mm", "paper.depth_bias_mm=1", "printer_paper.nope=1"):
         res = CliRunner().invoke(app, [*args, "--set", bad])
         assert res.exit_code == 2 and "Traceback" not in res.output, res.output
+
+
+def test_the_probe_is_scored_after_the_passes_asked_for_and_its_last_pass_is_the_result() -> None:
+    r = run(
+        materials=("book",), trials=40, variants=("NT",), epochs=3, feedback="critic", curve_epochs=(1, 3)
+    )
+    v = r["variants"]["NT"]
+    assert sorted(v["by_epoch"]) == ["1", "3"]
+    assert v["by_epoch"]["3"]["success"] == v["success"]  # the curve's last point is the fitted probe
+    assert v["by_epoch"]["3"]["per_material"] == v["per_material"]
+    for e in v["by_epoch"].values():
+        assert 0.0 <= e["success"] <= r["oracle"]["success"] + 1e-9
+    with pytest.raises(ValueError, match=r"1\.\.3"):
+        run(materials=("book",), trials=40, variants=("NT",), epochs=3, curve_epochs=(4,))
+
+
+def test_bench_sensors_cli_rejects_curve_epochs_that_are_not_integers() -> None:
+    from typer.testing import CliRunner
+
+    from ltdom.cli import app
+
+    res = CliRunner().invoke(app, ["bench", "sensors", "--trials", "20", "--curve-epochs", "10,x"])
+    assert res.exit_code == 2 and "comma-separated integers" in res.output
+
+
+def test_a_frozen_probe_encoder_stops_changing_while_its_head_keeps_learning() -> None:
+    import torch
+
+    from ltdom.benchmarks.sensors import fit
+
+    data = collect("book", 24, seed=4)
+    snaps: dict[int, tuple[list[torch.Tensor], list[torch.Tensor]]] = {}
+
+    def keep(done: int, model: torch.nn.Module) -> None:
+        enc = [p.detach().clone() for p in model.encoder.parameters()]  # type: ignore[union-attr]
+        head = [p.detach().clone() for p in model.head.parameters()]  # type: ignore[union-attr]
+        snaps[done] = (enc, head)
+
+    fit("ours", data, 4, seed=0, feedback="critic", on_epoch=keep, freeze_encoder_after=2)
+    moved = [
+        any(not torch.equal(a, b) for a, b in zip(snaps[k][i], snaps[k + 1][i], strict=True))
+        for k in (1, 2, 3)
+        for i in (0, 1)
+    ]
+    # passes 1->2: both move; after pass 2 only the head does
+    assert moved == [True, True, False, True, False, True]
+
+
+def test_a_dead_actor_readout_is_reported_as_no_live_features_and_one_action(tmp_path: Path) -> None:
+    import torch
+
+    from learner.trainer import DualSAC
+    from ltdom.benchmarks.sensors import checkpoint_report
+    from shared.config import SACConfig
+
+    sac = DualSAC(SACConfig(seed=2), "ours")
+    with torch.no_grad():
+        readout = sac.actor_ext.readout[0]
+        assert isinstance(readout, torch.nn.Linear)
+        readout.bias.fill_(-1e3)  # every ReLU of the actor's readout off, whatever the input
+    sac.save(tmp_path / "ck", {"param_version": 1})
+    r = checkpoint_report(tmp_path / "ck", collect("book", 8, seed=6))
+    assert r["actor_live_features"] == 0 and r["distinct_actions"] == 1
+    assert r["critic_live_features"] > 0
