@@ -149,8 +149,10 @@ class DualSAC:
         self.actor_params = _unique(p for pol in self.policies.values() for p in pol.actor.parameters())
         self.critic_params = _unique(p for pol in self.policies.values() for p in pol.critic.parameters())
         lr = cfg.learning_rate
-        self.actor_opt = torch.optim.Adam(self.actor_params, lr=lr, fused=True)
-        self.critic_opt = torch.optim.Adam(self.critic_params, lr=lr, fused=True)
+        self.actor_opt = torch.optim.Adam(self._groups(self.actor_params, self.actor_ext), lr=lr, fused=True)
+        self.critic_opt = torch.optim.Adam(
+            self._groups(self.critic_params, self.critic_ext), lr=lr, fused=True
+        )
         # SB3 "auto" entropy coefficient: log(alpha) starts at log(ent_coef_init); target per loop from the config
         self.log_alpha = nn.Parameter(torch.full((len(self.loops),), math.log(cfg.ent_coef_init)))
         self.alpha_opt = torch.optim.Adam([self.log_alpha], lr=lr, fused=True)
@@ -163,6 +165,39 @@ class DualSAC:
         self.generator = torch.Generator().manual_seed(cfg.seed)
         self._updates = 0
         self.last_losses: dict[str, float] = {}
+
+    def _groups(self, params: list[nn.Parameter], ext: MultisensoryExtractor) -> list[dict[str, Any]]:
+        """Two Adam groups, the encoder's parameters first, then the heads', in ``params``' own order.
+
+        The encoder may learn more slowly than the heads (``encoder_lr_scale``): at the full rate the actor's
+        encoder readout dies within about 50 updates in some seeds, and the critic's keeps fitting the buffer
+        (docs/results.md, "Eighth session").
+        """
+        enc = {id(p) for p in ext.parameters()}
+        first, rest = [p for p in params if id(p) in enc], [p for p in params if id(p) not in enc]
+        if [id(p) for p in params] != [id(p) for p in first + rest]:
+            raise RuntimeError("the encoder's parameters must come before the heads' in the optimizer")
+        return [
+            {"params": first, "lr": self.cfg.learning_rate * self.cfg.encoder_lr_scale},
+            {"params": rest, "lr": self.cfg.learning_rate},
+        ]
+
+    def _load_optimizer(self, opt: torch.optim.Optimizer, saved: dict[str, Any]) -> None:
+        """Load an optimizer's state; one saved group (checkpoints before encoder_lr_scale) is split in two.
+
+        The learning rates always come from this learner's config, so that a changed rate takes effect on
+        resume.
+        """
+        groups = saved["param_groups"]
+        if len(groups) == 1 and len(opt.param_groups) == 2:
+            ids = list(groups[0]["params"])
+            k = len(opt.param_groups[0]["params"])
+            groups = [{**groups[0], "params": ids[:k]}, {**groups[0], "params": ids[k:]}]
+            saved = {**saved, "param_groups": groups}
+        rates = [g["lr"] for g in opt.param_groups]
+        opt.load_state_dict(saved)
+        for g, r in zip(opt.param_groups, rates, strict=True):
+            g["lr"] = r
 
     @property
     def updates(self) -> int:
@@ -366,9 +401,9 @@ class DualSAC:
             raise ValueError(f"state is for variant {state.get('variant')!r}, not {self.variant.value!r}")
         for loop, p in self.policies.items():
             p.load_state_dict(state["policies"][loop])
-        self.actor_opt.load_state_dict(state["actor_opt"])
-        self.critic_opt.load_state_dict(state["critic_opt"])
-        self.alpha_opt.load_state_dict(state["alpha_opt"])
+        self._load_optimizer(self.actor_opt, state["actor_opt"])
+        self._load_optimizer(self.critic_opt, state["critic_opt"])
+        self._load_optimizer(self.alpha_opt, state["alpha_opt"])
         with torch.no_grad():
             self.log_alpha.copy_(state["log_alpha"])
         self.generator.set_state(state["generator"])

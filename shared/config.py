@@ -143,7 +143,7 @@ class ZenohConfig(StrictModel):
 
 
 class SACConfig(StrictModel):
-    """Soft Actor-Critic hyperparameters; defaults are the paper's Table S2."""
+    """SAC hyperparameters: Table S2, except the changes docs/results.md shows on evidence."""
 
     learning_rate: float = Field(3e-3, gt=0, lt=1)
     """Adam learning rate for actor, critics and entropy coefficient."""
@@ -165,6 +165,8 @@ class SACConfig(StrictModel):
     """Entropy target per action dimension (SB3's "auto" is -1: a near-deterministic one-step policy)."""
     explore_uniform: float = Field(0.15, ge=0.0, le=1.0)
     """Share of training actions drawn uniformly over [-1, 1] instead of from the policy (never in eval)."""
+    encoder_lr_scale: float = Field(0.1, gt=0.0, le=1.0)
+    """Learning rate of the actor's and the critics' sensor encoders as a share of learning_rate (heads keep it)."""
     augment_depth_px: int = Field(0, ge=0, le=8)
     """Random-shift augmentation (DrQ) of the depth crop in every gradient step, in pixels (0: off)."""
     augment_touch_px: int = Field(0, ge=0, le=6)

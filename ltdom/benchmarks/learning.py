@@ -34,6 +34,8 @@ from shared.spaces import OBS_SHAPES, Selection, aux_inner, aux_outer, discretiz
 TRAIN_OBJECTS = ("book", "winter_fabric")
 """The paper's two training environments: a printer-paper book and a winter-fabric booklet (Results)."""
 EVAL_SEED_OFFSET = 10_000
+SAC_BEFORE_FIELD = {"encoder_lr_scale": 1.0}
+"""What a JSON made before a SACConfig field existed ran with; a missing key must not read as today's default."""
 """Evaluation cells are seeded apart from training cells so that no stack is seen twice."""
 
 
@@ -665,7 +667,7 @@ def run(
     runs: list[dict[str, Any]] = []
     if resume and out is not None and out.exists():
         previous = json.loads(out.read_text())
-        stored = SACConfig.model_validate(previous.get("sac", {})).model_dump()
+        stored = SACConfig.model_validate({**SAC_BEFORE_FIELD, **previous.get("sac", {})}).model_dump()
         if stored != opts.sac.model_dump():
             raise ValueError(
                 f"{out} was made with other SAC settings; resume with the same --sac or a new --out"

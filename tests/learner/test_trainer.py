@@ -234,3 +234,47 @@ def test_entropy_target_is_per_action_dimension_and_never_positive() -> None:
     torch.testing.assert_close(sb3_auto.target_entropy, torch.tensor([-1.0, -4.0]))
     with pytest.raises(ConfigError, match="target_entropy_per_dim"):
         load_config(SACConfig, overrides={"target_entropy_per_dim": 0.5})
+
+
+def test_encoders_learn_at_their_share_of_the_rate_and_heads_at_the_full_rate() -> None:
+    assert SACConfig().encoder_lr_scale == 0.1
+    sac = filled(CFG)
+    for opt, ext in ((sac.actor_opt, sac.actor_ext), (sac.critic_opt, sac.critic_ext)):
+        enc, heads = opt.param_groups
+        assert enc["lr"] == pytest.approx(3e-4) and heads["lr"] == pytest.approx(3e-3)
+        assert {id(p) for p in enc["params"]} == {id(p) for p in ext.parameters()}
+        assert not {id(p) for p in heads["params"]} & {id(p) for p in ext.parameters()}
+    # one Adam step moves each weight by about its group's rate: the readout of the encoder ten times less
+    full = filled(CFG.model_copy(update={"encoder_lr_scale": 1.0}))
+    moved = []
+    for s in (sac, full):
+        w = s.actor_ext.readout[0].weight
+        before = w.detach().clone()
+        s.train(1)
+        moved.append(float((w.detach() - before).abs().max()))
+    assert moved[0] == pytest.approx(moved[1] * 0.1, rel=0.05)
+    with pytest.raises(ValueError, match="encoder_lr_scale"):
+        SACConfig(encoder_lr_scale=0.0)
+
+
+def test_resume_takes_the_configured_rates_and_reads_one_group_checkpoints(tmp_path: Path) -> None:
+    sac = filled()
+    sac.train(2)
+    state = sac.state()
+    for key in ("actor_opt", "critic_opt"):  # the layout before encoder_lr_scale: one group of all parameters
+        groups = state[key]["param_groups"]
+        state[key] = {
+            **state[key],
+            "param_groups": [{**groups[1], "params": groups[0]["params"] + groups[1]["params"]}],
+        }
+    slow = CFG.model_copy(update={"encoder_lr_scale": 0.5})
+    sac2 = filled(slow)
+    sac2.load_state(state)
+    assert [g["lr"] for g in sac2.actor_opt.param_groups] == pytest.approx([1.5e-3, 3e-3])
+    assert [g["lr"] for g in sac2.critic_opt.param_groups] == pytest.approx([1.5e-3, 3e-3])
+    w = sac.actor_ext.readout[0].weight
+    assert torch.equal(
+        sac2.actor_opt.state[sac2.actor_ext.readout[0].weight]["exp_avg"], sac.actor_opt.state[w]["exp_avg"]
+    )
+    sac2.train(1)
+    assert sac2.updates == 3

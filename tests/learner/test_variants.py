@@ -228,6 +228,12 @@ def test_bench_learning_takes_sac_settings_and_resumes_only_with_the_same(tmp_pa
     assert res.exit_code == 2 and "other SAC settings" in res.output
     res = CliRunner().invoke(app, ["bench", "learning", "--sac", "gamma=2"])
     assert res.exit_code == 2 and "--sac gamma" in res.output
+    # a JSON from before encoder_lr_scale existed ran at 1.0, not at today's default
+    older = SACConfig().model_dump()
+    del older["encoder_lr_scale"]
+    out.write_text(json.dumps({"sac": older, "runs": []}))
+    res = CliRunner().invoke(app, ["bench", "learning", "--out", str(out), "--resume"])
+    assert res.exit_code == 2 and "other SAC settings" in res.output
 
 
 def test_targets_judge_each_comparison_as_the_issue_states_it() -> None:
