@@ -169,9 +169,9 @@ class DualSAC:
     def _groups(self, params: list[nn.Parameter], ext: MultisensoryExtractor) -> list[dict[str, Any]]:
         """Two Adam groups, the encoder's parameters first, then the heads', in ``params``' own order.
 
-        The encoder may learn more slowly than the heads (``encoder_lr_scale``): at the full rate the actor's
-        encoder readout dies within about 50 updates in some seeds, and the critic's keeps fitting the buffer
-        (docs/results.md, "Eighth session").
+        The encoder may learn more slowly than the heads (``encoder_lr_scale``): at the full rate most of the
+        actor's encoder readout dies within about 50 updates (for good in some seeds), and the critic's
+        encoder keeps fitting the buffer (docs/results.md, "Eighth session").
         """
         enc = {id(p) for p in ext.parameters()}
         first, rest = [p for p in params if id(p) in enc], [p for p in params if id(p) not in enc]
