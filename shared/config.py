@@ -146,7 +146,7 @@ class SACConfig(StrictModel):
     """SAC hyperparameters: Table S2, except the changes docs/results.md shows on evidence."""
 
     learning_rate: float = Field(3e-3, gt=0, lt=1)
-    """Adam learning rate for actor, critics and entropy coefficient."""
+    """Adam learning rate of the actor and critic heads and the entropy coefficient (encoders: encoder_lr_scale)."""
     gradient_steps: int = Field(3, ge=1, le=100)
     """Gradient steps per ingested episode."""
     buffer_size: int = Field(10_000, ge=100)

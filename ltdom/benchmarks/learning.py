@@ -34,9 +34,9 @@ from shared.spaces import OBS_SHAPES, Selection, aux_inner, aux_outer, discretiz
 TRAIN_OBJECTS = ("book", "winter_fabric")
 """The paper's two training environments: a printer-paper book and a winter-fabric booklet (Results)."""
 EVAL_SEED_OFFSET = 10_000
+"""Evaluation cells are seeded apart from training cells so that no stack is seen twice."""
 SAC_BEFORE_FIELD = {"encoder_lr_scale": 1.0}
 """What a JSON made before a SACConfig field existed ran with; a missing key must not read as today's default."""
-"""Evaluation cells are seeded apart from training cells so that no stack is seen twice."""
 
 
 # ---------------------------------------------------------------- scenarios
