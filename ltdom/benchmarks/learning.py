@@ -804,6 +804,9 @@ def table(final: Mapping[str, Mapping[str, float]]) -> str:
 UNSEEN_OBJECTS = ("coated_paper", "plastic_paper", "towel", "tshirt", "summer_fabric")
 """The issue's unseen objects (Fig. 4): coated and plastic paper, hotel towel, T-shirt, summer fabric."""
 TILT_SCENARIOS = ("book@tilt30", "winter_fabric@tilt30")
+COARSE_SHARE_MARGIN = 0.10
+"""Table S5's paper-over-fabric lead in coarse selections that counts: the paper has 31 points, and a
+share from a few hundred deterministic trials moves by a few points between seeds."""
 
 
 def _mean(doc: Mapping[str, Any], key: str, variant: str, objects: Sequence[str]) -> float | None:
@@ -868,9 +871,10 @@ def targets(doc: Mapping[str, Any]) -> list[dict[str, Any]]:
     if "printer_paper" in share and "winter_fabric" in share:
         p, f = share["printer_paper"], share["winter_fabric"]
         add(
-            "the outer loop picks coarse more often on paper than on fabric (paper: 44 % vs 13 %)",
-            f"{p * 100:.0f} % vs {f * 100:.0f} %",
-            p > f,
+            "the outer loop picks coarse more often on paper than on fabric, by at least "
+            f"{COARSE_SHARE_MARGIN * 100:.0f} points (paper: 44 % vs 13 %)",
+            f"{p * 100:.1f} % vs {f * 100:.1f} %",
+            p - f >= COARSE_SHARE_MARGIN,
         )
     return rows
 

@@ -266,6 +266,17 @@ def score(choice: np.ndarray, test: ProbeData) -> dict[str, Any]:
     return out
 
 
+def unseen_scenarios(names: Sequence[str]) -> dict[str, dict[str, Any]]:
+    """The sim settings of named ``bench learning`` scenarios (``tshirt``, ``book@tilt30``, ...)."""
+    from ltdom.benchmarks.learning import default_scenarios
+
+    grid = {s.name: dict(s.sim) for s in default_scenarios()[0]}
+    unknown = [n for n in names if n not in grid]
+    if unknown:
+        raise ValueError(f"unknown scenario {unknown[0]!r}; known: {', '.join(grid)}")
+    return {n: grid[n] for n in names}
+
+
 def run(
     materials: Sequence[str] = ("book", "winter_fabric"),
     trials: int = 1500,
@@ -280,8 +291,14 @@ def run(
     progress: Callable[[str], None] | None = None,
     curve_epochs: Sequence[int] = (),
     freeze_encoder_after: int = 0,
+    unseen: Sequence[str] = (),
+    unseen_trials: int = 400,
 ) -> dict[str, Any]:
     """Collect, fit each variant, and compare with the oracle and the best fixed action on held-out trials.
+
+    ``unseen``: also score every probe, fitted on ``materials`` only, on these ``bench learning``
+    scenarios (``unseen_trials`` each, all held out): what the best learner of those objects could reach
+    on objects and tilts it never saw.
 
     ``curve_epochs``: also score each probe on the held-out trials after these passes (``by_epoch``), which
     shows whether it generalises worse the longer it trains on the same outcomes; ``freeze_encoder_after``
@@ -292,8 +309,18 @@ def run(
         raise ValueError(f"curve epochs must lie in 1..{epochs} (the probe's passes), got {bad}")
     torch.set_num_threads(max(1, torch.get_num_threads()))
     t0 = time.perf_counter()
+    scenarios = unseen_scenarios(unseen)
     with material_overrides(overrides):
         parts = [collect(m, trials, seed * 1000 + i, sim) for i, m in enumerate(materials)]
+        far = {
+            name: collect(
+                str(cfg["material"]),
+                unseen_trials,
+                seed * 1000 + 500 + i,
+                {**(sim or {}), **{k: v for k, v in cfg.items() if k != "material"}},
+            )
+            for i, (name, cfg) in enumerate(scenarios.items())
+        }
     data = ProbeData.concat(parts)
     collect_s = time.perf_counter() - t0
     test_mask = np.zeros(len(data), bool)
@@ -316,6 +343,14 @@ def run(
         "variants": {},
         "collect_s": round(collect_s, 1),
     }
+    if far:
+        fixed = int(np.argmax(train.p_one.mean(axis=0)))
+        result["unseen"] = {
+            "trials_per_scenario": unseen_trials,
+            "scenarios": scenarios,
+            "oracle": {n: score(np.argmax(d.p_one, axis=1), d)["success"] for n, d in far.items()},
+            "fixed_best": {n: score(np.full(len(d), fixed), d)["success"] for n, d in far.items()},
+        }
     wanted = set(curve_epochs)
     for v in variants:
         t1 = time.perf_counter()
@@ -342,6 +377,10 @@ def run(
         }
         if wanted:
             result["variants"][v]["by_epoch"] = by_epoch
+        if far:
+            result["variants"][v]["unseen"] = {
+                n: score(_choices(model, d), d)["success"] for n, d in far.items()
+            }
         if progress is not None:
             progress(f"{v}: {result['variants'][v]['success']:.3f}")
     if checkpoints:

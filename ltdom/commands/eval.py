@@ -310,6 +310,14 @@ def bench_sensors(
     freeze_encoder_after: Annotated[
         int, typer.Option(min=0, help="Train only each probe's head after this many passes (0: never).")
     ] = 0,
+    unseen: Annotated[
+        str,
+        typer.Option(
+            help="Also score the probes on these bench-learning scenarios, never trained on, comma-separated "
+            "(e.g. tshirt,book@tilt30)."
+        ),
+    ] = "",
+    unseen_trials: Annotated[int, typer.Option(min=1, help="Trials per --unseen scenario.")] = 400,
 ) -> None:
     """What each sense can add in the simulated cell: each variant's encoder fitted to the sim's action values.
 
@@ -345,8 +353,10 @@ def bench_sensors(
             checkpoints=checkpoint or [],
             curve_epochs=curve,
             freeze_encoder_after=freeze_encoder_after,
+            unseen=[u.strip() for u in unseen.split(",") if u.strip()],
+            unseen_trials=unseen_trials,
         )
-    except ValueError as exc:  # an unknown object, material or field, or curve epochs out of range
+    except ValueError as exc:  # an unknown object, scenario, material or field, or curve epochs out of range
         raise typer.BadParameter(str(exc).splitlines()[0]) from None
     write_json(result, out, as_json)
     if as_json:
@@ -361,6 +371,13 @@ def bench_sensors(
         for done, e in r.get("by_epoch", {}).items():
             per = ", ".join(f"{m} {v:.3f}" for m, v in e["per_material"].items())
             con.print(f"{'':18s} after {done} passes: {e['success']:.3f}  ({per})")
+    far = result.get("unseen")
+    if far:
+        con.print("never trained on (success of the chosen actions):")
+        unseen_rows = [("oracle", far["oracle"]), ("best fixed action", far["fixed_best"])]
+        unseen_rows += [(v, r["unseen"]) for v, r in result["variants"].items()]
+        for name, per_scn in unseen_rows:
+            con.print(f"{name:18s} " + ", ".join(f"{n} {x:.3f}" for n, x in per_scn.items()))
     for path, r in result.get("checkpoints", {}).items():
         _print_press(con, path, r)
 

@@ -267,6 +267,8 @@ def test_targets_judge_each_comparison_as_the_issue_states_it() -> None:
     assert met(doc, "NT between OV and ours") and met(doc, "NF between OV and ours") is False
     assert met(doc, "the outer loop picks coarse more often on paper")
     assert met(doc, "NA below ours") is None  # no NA runs: left out, not passed
+    doc["coarse_share"]["ours"] = {"printer_paper": 0.073, "winter_fabric": 0.067}
+    assert met(doc, "the outer loop picks coarse more often on paper") is False  # 0.6 points is noise
     doc["final"]["ours"]["book"] = 0.89
     assert met(doc, "ours >= 90 % on printer paper") is False
 

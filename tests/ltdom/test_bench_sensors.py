@@ -185,6 +185,10 @@ def test_bench_sensors_cli_rejects_curve_epochs_that_are_not_integers() -> None:
 
     res = CliRunner().invoke(app, ["bench", "sensors", "--trials", "20", "--curve-epochs", "10,x"])
     assert res.exit_code == 2 and "comma-separated integers" in res.output
+    res = CliRunner().invoke(
+        app, ["bench", "sensors", "--trials", "20", "--variants", "", "--unseen", "nope"]
+    )
+    assert res.exit_code == 2 and "unknown scenario 'nope'" in res.output
 
 
 def test_a_frozen_probe_encoder_stops_changing_while_its_head_keeps_learning() -> None:
@@ -226,3 +230,26 @@ def test_a_dead_actor_readout_is_reported_as_no_live_features_and_one_action(tmp
     r = checkpoint_report(tmp_path / "ck", collect("book", 8, seed=6))
     assert r["actor_live_features"] == 0 and r["distinct_actions"] == 1
     assert r["critic_live_features"] > 0
+
+
+def test_probes_fitted_on_the_training_objects_are_scored_on_scenarios_never_trained_on() -> None:
+    r = run(
+        materials=("book",),
+        trials=40,
+        variants=("OV",),
+        epochs=2,
+        unseen=("tshirt", "book@tilt30"),
+        unseen_trials=12,
+    )
+    far = r["unseen"]
+    assert far["scenarios"]["book@tilt30"] == {"material": "book", "tilt_deg": 30.0}
+    for n in ("tshirt", "book@tilt30"):
+        assert 0.0 <= r["variants"]["OV"]["unseen"][n] <= far["oracle"][n] + 1e-9
+        assert far["fixed_best"][n] <= far["oracle"][n] + 1e-9
+    # the tilted scenario's trials come from a tilted cell (the second unseen cell: seed 500 + 1)
+    tilted = collect("book", 12, 501, {"tilt_deg": 30.0})
+    flat = collect("book", 12, 501)
+    assert far["oracle"]["book@tilt30"] == pytest.approx(float(tilted.p_one.max(axis=1).mean()), abs=1e-4)
+    assert far["oracle"]["book@tilt30"] != pytest.approx(float(flat.p_one.max(axis=1).mean()), abs=1e-4)
+    with pytest.raises(ValueError, match="unknown scenario 'nope'"):
+        run(materials=("book",), trials=20, variants=(), unseen=("nope",))
