@@ -19,10 +19,11 @@ import uuid
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 import yaml
+from pydantic import BaseModel
 
 from hardware.factory import CellConfig
 from shared.config import ConfigError, SACConfig
@@ -30,6 +31,8 @@ from shared.messages import Episode, Mode, Observation, PolicyParams, SceneTags
 from shared.networks import Variant, parse_variant
 from shared.policy import DualPolicy
 from shared.spaces import OBS_SHAPES, Selection, aux_inner, aux_outer, discretize, select
+
+M = TypeVar("M", bound=BaseModel)
 
 TRAIN_OBJECTS = ("book", "winter_fabric")
 """The paper's two training environments: a printer-paper book and a winter-fabric booklet (Results)."""
@@ -529,24 +532,30 @@ class BenchOptions:
     sac: SACConfig = field(default_factory=SACConfig)
 
 
-def sac_settings(pairs: Sequence[str]) -> SACConfig:
-    """``SACConfig`` from ``KEY=VALUE`` strings (values read as YAML scalars); a bad one is a ValueError."""
+def model_settings(model: type[M], pairs: Sequence[str], flag: str) -> tuple[M, list[str]]:
+    """``model`` from ``KEY=VALUE`` strings (values read as YAML scalars) and the keys given; a bad one is a
+    ValueError that names ``flag``."""
     from pydantic import ValidationError
 
     values: dict[str, Any] = {}
     for pair in pairs:
         key, sep, raw = pair.partition("=")
         if not sep or not key.strip():
-            raise ValueError(f"--sac {pair!r}: expected KEY=VALUE")
-        if key.strip() not in SACConfig.model_fields:
-            raise ValueError(f"--sac {pair!r}: SACConfig has no field {key.strip()!r}")
+            raise ValueError(f"{flag} {pair!r}: expected KEY=VALUE")
+        if key.strip() not in model.model_fields:
+            raise ValueError(f"{flag} {pair!r}: {model.__name__} has no field {key.strip()!r}")
         values[key.strip()] = yaml.safe_load(raw)
     try:
-        return SACConfig(**values)
+        return model(**values), list(values)
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(x) for x in first["loc"])
-        raise ValueError(f"--sac {where}: {first['msg']}") from None
+        raise ValueError(f"{flag} {where}: {first['msg']}") from None
+
+
+def sac_settings(pairs: Sequence[str]) -> SACConfig:
+    """``SACConfig`` from ``KEY=VALUE`` strings (values read as YAML scalars); a bad one is a ValueError."""
+    return model_settings(SACConfig, pairs, "--sac")[0]
 
 
 def _mean_over(runs: list[dict[str, Any]], key: str) -> dict[str, dict[str, float]]:

@@ -318,12 +318,20 @@ def bench_sensors(
         ),
     ] = "",
     unseen_trials: Annotated[int, typer.Option(min=1, help="Trials per --unseen scenario.")] = 400,
+    sim: Annotated[
+        list[str] | None,
+        typer.Option(
+            "--sim", help="Setting of every simulated cell, KEY=VALUE (repeatable), e.g. tilt_deg=30."
+        ),
+    ] = None,
 ) -> None:
     """What each sense can add in the simulated cell: each variant's encoder fitted to the sim's action values.
 
     A supervised probe, minutes instead of an RL run: if depth alone (OV) predicts the best action as well as
     depth, touch and force (ours), no RL run can show the paper's sensor ablations in this sim.
     """
+    from hardware.sim.world import SimConfig
+    from ltdom.benchmarks.learning import model_settings
     from ltdom.benchmarks.sensors import parse_overrides, run
     from shared.networks import parse_variant
 
@@ -331,6 +339,13 @@ def bench_sensors(
         overrides = parse_overrides(set_ or [])
     except ValueError as exc:
         raise typer.BadParameter(str(exc), param_hint="--set") from None
+    try:
+        sim_cfg, sim_keys = model_settings(SimConfig, sim or [], "--sim")
+    except ValueError as exc:
+        raise typer.BadParameter(str(exc).splitlines()[0], param_hint="--sim") from None
+    fixed = sorted({"material", "seed"} & set(sim_keys))
+    if fixed:
+        raise typer.BadParameter(f"{fixed[0]} is set by --materials / --seed", param_hint="--sim")
 
     if feedback not in ("full", "bandit", "critic"):
         raise typer.BadParameter("feedback must be full, bandit or critic", param_hint="--feedback")
@@ -355,6 +370,7 @@ def bench_sensors(
             freeze_encoder_after=freeze_encoder_after,
             unseen=[u.strip() for u in unseen.split(",") if u.strip()],
             unseen_trials=unseen_trials,
+            sim=sim_cfg.model_dump(mode="json", include=set(sim_keys)),
         )
     except ValueError as exc:  # an unknown object, scenario, material or field, or curve epochs out of range
         raise typer.BadParameter(str(exc).splitlines()[0]) from None

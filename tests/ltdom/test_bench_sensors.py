@@ -189,6 +189,28 @@ def test_bench_sensors_cli_rejects_curve_epochs_that_are_not_integers() -> None:
         app, ["bench", "sensors", "--trials", "20", "--variants", "", "--unseen", "nope"]
     )
     assert res.exit_code == 2 and "unknown scenario 'nope'" in res.output
+    res = CliRunner().invoke(app, ["bench", "sensors", "--trials", "20", "--sim", "tilt_deg=steep"])
+    assert res.exit_code == 2 and "--sim tilt_deg" in res.output
+    res = CliRunner().invoke(app, ["bench", "sensors", "--trials", "20", "--sim", "material=towel"])
+    assert res.exit_code == 2 and "set by --materials" in res.output
+
+
+def test_bench_sensors_cli_sim_settings_reach_every_cell(tmp_path: Path) -> None:
+    import json
+
+    from typer.testing import CliRunner
+
+    from ltdom.cli import app
+
+    out = tmp_path / "s.json"
+    args = ["bench", "sensors", "--materials", "book", "--trials", "20", "--variants", "", "--out", str(out)]
+    res = CliRunner().invoke(app, [*args, "--sim", "tilt_deg=30"])
+    assert res.exit_code == 0, res.output
+    doc = json.loads(out.read_text())
+    assert doc["sim"] == {"tilt_deg": 30.0}
+    # the held-out trials (the last 5 of 20) are the tilted cell's
+    tilted = collect("book", 20, 0, {"tilt_deg": 30.0})
+    assert doc["oracle"]["success"] == pytest.approx(float(tilted.p_one[15:].max(axis=1).mean()), abs=1e-4)
 
 
 def test_a_frozen_probe_encoder_stops_changing_while_its_head_keeps_learning() -> None:
