@@ -165,7 +165,7 @@ class SACConfig(StrictModel):
     """Entropy target per action dimension (SB3's "auto" is -1: a near-deterministic one-step policy)."""
     explore_uniform: float = Field(0.15, ge=0.0, le=1.0)
     """Share of training actions drawn uniformly over [-1, 1] instead of from the policy (never in eval)."""
-    encoder_lr_scale: float = Field(0.1, gt=0.0, le=1.0)
+    encoder_lr_scale: float = Field(0.03, gt=0.0, le=1.0)
     """Learning rate of the actor's and the critics' sensor encoders as a share of learning_rate (heads keep it)."""
     augment_depth_px: int = Field(0, ge=0, le=8)
     """Random-shift augmentation (DrQ) of the depth crop in every gradient step, in pixels (0: off)."""

@@ -237,14 +237,14 @@ def test_entropy_target_is_per_action_dimension_and_never_positive() -> None:
 
 
 def test_encoders_learn_at_their_share_of_the_rate_and_heads_at_the_full_rate() -> None:
-    assert SACConfig().encoder_lr_scale == 0.1
+    assert SACConfig().encoder_lr_scale == 0.03
     sac = filled(CFG)
     for opt, ext in ((sac.actor_opt, sac.actor_ext), (sac.critic_opt, sac.critic_ext)):
         enc, heads = opt.param_groups
-        assert enc["lr"] == pytest.approx(3e-4) and heads["lr"] == pytest.approx(3e-3)
+        assert enc["lr"] == pytest.approx(9e-5) and heads["lr"] == pytest.approx(3e-3)
         assert {id(p) for p in enc["params"]} == {id(p) for p in ext.parameters()}
         assert not {id(p) for p in heads["params"]} & {id(p) for p in ext.parameters()}
-    # one Adam step moves each weight by about its group's rate: the readout of the encoder ten times less
+    # one Adam step moves each weight by about its group's rate: the encoder's readout at 0.03 of the full rate
     full = filled(CFG.model_copy(update={"encoder_lr_scale": 1.0}))
     moved = []
     for s in (sac, full):
@@ -252,7 +252,7 @@ def test_encoders_learn_at_their_share_of_the_rate_and_heads_at_the_full_rate() 
         before = w.detach().clone()
         s.train(1)
         moved.append(float((w.detach() - before).abs().max()))
-    assert moved[0] == pytest.approx(moved[1] * 0.1, rel=0.05)
+    assert moved[0] == pytest.approx(moved[1] * 0.03, rel=0.05)
     with pytest.raises(ValueError, match="encoder_lr_scale"):
         SACConfig(encoder_lr_scale=0.0)
 
