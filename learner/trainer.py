@@ -477,8 +477,8 @@ class DualSAC:
     ) -> tuple[DualSAC, dict[str, Any]] | None:
         """Load the checkpoint ``latest`` names, or None when there is none.
 
-        ``root`` may also be a checkpoint directory itself. ValueError when the checkpoint is of another
-        variant than ``variant`` (if given) or of an older format.
+        ``root`` may also be a checkpoint directory itself. ValueError, in one line, when the checkpoint is of
+        another variant than ``variant`` (if given), of an older format, or of other network sizes.
         """
         d = resolve_checkpoint(root)
         if d is None:
@@ -497,7 +497,15 @@ class DualSAC:
                 "is configured: set variant to match or use another data_dir"
             )
         sac = cls(cfg, stored)
-        sac.load_state(state)
+        try:
+            sac.load_state(state)
+        except (RuntimeError, ValueError, KeyError) as e:
+            # torch names every mismatched tensor on its own line; a service must say why in one
+            why = "; ".join(line.strip() for line in str(e).splitlines() if line.strip())
+            raise ValueError(
+                f"checkpoint {d} does not fit the configured networks ({why[:300]}): set sac.net_arch "
+                "as when it was saved or use another data_dir"
+            ) from e
         meta = json.loads((d / "meta.json").read_text())
         return sac, meta
 

@@ -307,6 +307,10 @@ def run(
     bad = [e for e in curve_epochs if not 1 <= e <= epochs]
     if bad:
         raise ValueError(f"curve epochs must lie in 1..{epochs} (the probe's passes), got {bad}")
+    if freeze_encoder_after >= epochs:
+        raise ValueError(
+            f"freeze_encoder_after must be below the probe's {epochs} passes (0: never), got {freeze_encoder_after}"
+        )
     torch.set_num_threads(max(1, torch.get_num_threads()))
     t0 = time.perf_counter()
     scenarios = unseen_scenarios(unseen)

@@ -90,6 +90,13 @@ def test_checkpoint_of_another_variant_is_refused(tmp_path: Path) -> None:
     assert loaded is not None and loaded[0].variant.value == "NT"
 
 
+def test_checkpoint_of_other_network_sizes_is_refused_in_one_line(tmp_path: Path) -> None:
+    DualSAC(CFG).save(tmp_path, {})
+    with pytest.raises(ValueError, match="does not fit the configured networks") as err:
+        DualSAC.load(CFG.model_copy(update={"net_arch": [32]}), tmp_path)
+    assert "\n" not in str(err.value) and "size mismatch" in str(err.value)
+
+
 def test_positions_wrap_and_labels_rewrite_both_loops() -> None:
     sac = DualSAC(CFG)
     eps = [make_episode(seq=i, seed=i) for i in range(103)]

@@ -176,6 +176,8 @@ def test_the_probe_is_scored_after_the_passes_asked_for_and_its_last_pass_is_the
         assert 0.0 <= e["success"] <= r["oracle"]["success"] + 1e-9
     with pytest.raises(ValueError, match=r"1\.\.3"):
         run(materials=("book",), trials=40, variants=("NT",), epochs=3, curve_epochs=(4,))
+    with pytest.raises(ValueError, match="below the probe's 3 passes"):  # would never freeze
+        run(materials=("book",), trials=40, variants=("NT",), epochs=3, freeze_encoder_after=3)
 
 
 def test_bench_sensors_cli_rejects_curve_epochs_that_are_not_integers() -> None:
