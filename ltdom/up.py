@@ -429,7 +429,7 @@ def print_summary(summary: dict[str, Any], console: Console) -> None:
         console.print(
             "stack resets "
             + "  ".join(f"{c}:{rw['resets'][c]}/{rw['resets_sent'][c]}" for c in summary["cells"])
-            + f" (confirmed/sent)  rewards unknown {sum(rw['unknown'].values())}/{sum(rw['judged'].values())}"
+            + f" (confirmed/called by the reward service)  rewards unknown {sum(rw['unknown'].values())}/{sum(rw['judged'].values())}"
             f"  disagreements with the sim {rw['disagreements']}  read {rw['mean_read_ms']} ms"
         )
     if summary.get("failure"):
