@@ -7,7 +7,9 @@ success probability, and grasps with the oracle's action (the states a good poli
 * identifiability: a hidden variable is decisive when moving it by one standard deviation (of its values over
   the collected states) moves the oracle's best grid cell by one step or more in at least ``DECISIVE_SHARE`` of
   the states; a decisive variable must be predictable, leave-one-material-out, from the channel that physically
-  carries it (R^2 >= ``R2_MIN``). Every variable is reported with its R^2 from every channel.
+  carries it (R^2 >= ``R2_MIN``). Every variable is reported with its R^2 from every channel and from touch and
+  F/T together (``touch+ft``), the channel of the stack's compliance (docs/decisions/0019-compliance-from-the-
+  pad-and-the-body.md).
 * complementarity: held-out R^2 of every action's success probability from depth alone, depth + touch, depth + F/T
   and all three; touch and F/T must each add at least ``GAIN_MIN`` beyond the other and depth.
 """
@@ -42,11 +44,16 @@ HIDDEN: dict[str, str] = {
     "under_friction": "touch",
     "next_friction": "touch",
     "bending_n_mm": "touch",
-    "compliance_mm_n": "ft",
+    "compliance_mm_n": "touch+ft",
 }
 """Hidden variables and the channel that physically carries each during the slip: the F/T feels how deep the
-finger presses and how compliant the stack is, touch the fingertip's friction, the drag of the top layer over
-the next and its flap's resistance; nothing in the slip touches the interface below the second layer."""
+finger presses, touch the fingertip's friction, the drag of the top layer over the next and its flap's
+resistance; nothing in the slip touches the interface below the second layer. The stack's compliance is the
+pair's: the F/T reads the whole normal load, the pad's and the finger body's (which meets the stack only as far
+as the pad sinks into it), touch the pad's load and patch alone, so the body's share, the stack's sinking, is
+their difference (docs/decisions/0019-compliance-from-the-pad-and-the-body.md)."""
+JOINT = ("touch", "ft")
+"""The channels read together as ``touch+ft``."""
 STATE_FIELDS = ("finger_friction", "under_friction", "next_friction", "bending_n_mm", "compliance_mm_n")
 SECOND_LAYER_FIELDS = frozenset({"next_friction"})
 """Variables of the interface below a second layer: undefined (NaN, left out of their figures) when the top
@@ -162,9 +169,17 @@ def _moved_share(slips: Slips, field: str, std: np.ndarray, rows: np.ndarray) ->
     return moved / max(len(states), 1)
 
 
+def channels(features: dict[str, list[np.ndarray]]) -> dict[str, np.ndarray]:
+    """Each channel's features as a matrix, and touch and F/T side by side as ``touch+ft``."""
+    feats = {k: np.array(v) for k, v in features.items()}
+    if all(k in feats for k in JOINT):
+        feats["+".join(JOINT)] = np.hstack([feats[k] for k in JOINT])
+    return feats
+
+
 def identifiability(slips: Slips) -> dict[str, dict[str, Any]]:
     groups = np.array(slips.material)
-    feats = {k: np.array(v) for k, v in slips.features.items()}
+    feats = channels(slips.features)
     out: dict[str, dict[str, Any]] = {}
     for name, channel in HIDDEN.items():
         y = np.array(slips.hidden[name])
@@ -183,8 +198,9 @@ def identifiability(slips: Slips) -> dict[str, dict[str, Any]]:
                 "states": int(rows.sum()),
             },
             f"decisive (moves the best cell in >= {DECISIVE_SHARE:.0%} of states) -> R^2 from {channel} >= {R2_MIN}",
-            "issue's identifiability criterion; channels from the mechanics (the slip's F/T reads the press and "
-            "the stack's compliance, touch the fingertip's friction and the drag)",
+            "issue's identifiability criterion; channels from the mechanics (the slip's F/T reads the press, "
+            "touch the fingertip's friction and the drag, the F/T's whole load against the pad's load touch "
+            "reads the stack's compliance: decision 0019)",
             (not decisive) or carried >= R2_MIN,
         )
     return out
@@ -232,4 +248,13 @@ def senses(quick: bool) -> dict[str, Any]:
     return {"identifiability": identifiability(slips), "complementarity": complementarity(slips)}
 
 
-__all__ = ["HIDDEN", "collect", "complementarity", "identifiability", "lomo_r2", "senses"]
+__all__ = [
+    "HIDDEN",
+    "JOINT",
+    "channels",
+    "collect",
+    "complementarity",
+    "identifiability",
+    "lomo_r2",
+    "senses",
+]

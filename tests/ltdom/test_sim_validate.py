@@ -67,6 +67,25 @@ def test_leave_one_material_out_r2_tells_a_carried_variable_from_an_uncarried_on
     assert ss.lomo_r2(x, rng.normal(size=400), groups) < 0.1
 
 
+def test_the_compliance_is_read_from_touch_and_ft_together() -> None:
+    """A load only the pair resolves (the F/T's whole load less the pad's that touch reads) is carried by
+    ``touch+ft`` and by neither channel alone; every variable's channel is one the check builds."""
+    rng = np.random.default_rng(2)
+    n = 400
+    pad, body = rng.uniform(0.5, 2.0, n), rng.uniform(0.0, 0.5, n)
+    features = {
+        "depth": list(rng.normal(size=(n, 2))),
+        "touch": list(np.stack([pad + 0.01 * rng.normal(size=n), rng.normal(size=n)], axis=1)),
+        "ft": list(np.stack([pad + body + 0.01 * rng.normal(size=n), rng.normal(size=n)], axis=1)),
+    }
+    feats = ss.channels(features)
+    assert set(ss.HIDDEN.values()) <= set(feats)
+    assert ss.HIDDEN["compliance_mm_n"] == "touch+ft"
+    groups = np.repeat(np.arange(4), n // 4)
+    r2 = {k: ss.lomo_r2(feats[k], body, groups) for k in ("touch", "ft", "touch+ft")}
+    assert r2["touch+ft"] > 0.9 and r2["touch"] < 0.2 and r2["ft"] < 0.5, r2
+
+
 def _fake(ok: bool) -> dict[str, Any]:
     e = sv.entry(0.5, "0.4-0.6", "a source", ok)
     return {
