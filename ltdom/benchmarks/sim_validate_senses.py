@@ -197,7 +197,7 @@ def identifiability(slips: Slips) -> dict[str, dict[str, Any]]:
                 "channel": channel,
                 "states": int(rows.sum()),
             },
-            f"decisive (moves the best cell in >= {DECISIVE_SHARE:.0%} of states) -> R^2 from {channel} >= {R2_MIN}",
+            f"moved_share >= {DECISIVE_SHARE:.0%} (decisive) -> R^2 from {channel} >= {R2_MIN}",
             "issue's identifiability criterion; channels from the mechanics (the slip's F/T reads the press, "
             "touch the fingertip's friction and the drag, the F/T's whole load against the pad's load touch "
             "reads the stack's compliance: decision 0019)",
