@@ -198,7 +198,7 @@ def identifiability(slips: Slips) -> dict[str, dict[str, Any]]:
                 "states": int(rows.sum()),
             },
             f"moved_share >= {DECISIVE_SHARE:.0%} (decisive) -> R^2 from {channel} >= {R2_MIN}",
-            "issue's identifiability criterion; channels from the mechanics (the slip's F/T reads the press, "
+            "identifiability criterion of docs/sim.md, `ltdom sim validate`; channels from the mechanics (the slip's F/T reads the press, "
             "touch the fingertip's friction and the drag, the F/T's whole load against the pad's load touch "
             "reads the stack's compliance: decision 0019)",
             (not decisive) or carried >= R2_MIN,
@@ -225,7 +225,7 @@ def complementarity(slips: Slips, seed: int = 0) -> dict[str, dict[str, Any]]:
     }
     full = r["depth+touch+ft"]
     src = (
-        "issue's complementarity criterion; Results (ablation studies): touch carries local contact events, the "
+        "complementarity criterion of docs/sim.md, `ltdom sim validate`; Results (ablation studies): touch carries local contact events, the "
         "F/T the global contact forces, and both beat either alone"
     )
     return {
