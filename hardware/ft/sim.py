@@ -7,6 +7,9 @@ import numpy as np
 from hardware.ft.base import ForceTorqueConfig, Wrench, checked_wrench
 from hardware.sim.world import SimWorld
 
+STALE_AGE_FACTOR = 10
+"""An injected stale fault dates the sample this many maximum ages back (clearly stale)."""
+
 
 class SimForceTorque:
     """Always fresh unless a fault is injected; NaN faults go through the same validation as real data."""
@@ -22,7 +25,7 @@ class SimForceTorque:
         if fault == "nan":
             values[2] = np.nan
         elif fault == "stale":
-            stamp -= 10 * self.cfg.max_age_s
+            stamp -= STALE_AGE_FACTOR * self.cfg.max_age_s
         return checked_wrench(values, stamp, self.world.t, self.cfg.max_age_s)
 
     def bias(self) -> None:

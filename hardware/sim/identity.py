@@ -15,6 +15,10 @@ import numpy as np
 from hardware.sim.materials import IdentityKind
 
 MAX_IDENTITY_CHARS = 64
+IDENTITY_CACHE_SIZE = 512
+"""QR symbols kept rendered (one per layer of the stacks in use)."""
+QR_QUIET_ZONE_MODULES = 4
+"""The blank margin around a QR symbol, in modules."""
 
 
 def layer_identity(stack_id: str, kind: IdentityKind, index: int) -> str:
@@ -31,13 +35,13 @@ def layer_identity(stack_id: str, kind: IdentityKind, index: int) -> str:
     raise ValueError(f"unknown identity kind {kind!r}")
 
 
-@lru_cache(maxsize=512)
+@lru_cache(maxsize=IDENTITY_CACHE_SIZE)
 def qr_modules(payload: str) -> np.ndarray:
     """The QR symbol's dark modules as a bool matrix, with the 4-module quiet zone (error level M)."""
     import segno
 
     code = segno.make_qr(payload, error="m", boost_error=False)
-    rows = [list(r) for r in code.matrix_iter(scale=1, border=4)]
+    rows = [list(r) for r in code.matrix_iter(scale=1, border=QR_QUIET_ZONE_MODULES)]
     return np.array(rows, dtype=bool)
 
 

@@ -29,6 +29,8 @@ from hardware.trial import Look, Planner
 
 SLIP_INSET_PX = 12
 """The slip pixel's inset from the seen corner along the diagonal (about 8 mm at 0.4 m)."""
+PLAN_WINDOW_HALF_PX = 2
+"""Half-side of the depth window the ground-truth planner reads the slip point from (5 x 5 pixels)."""
 FRAME_S = 1 / 30
 """Sim time one capture takes (the L515's 30 fps)."""
 
@@ -130,7 +132,7 @@ def corner_planner(world: SimWorld, height: HeightSource = "depth") -> Planner:
 
     def plan(frame: RGBDFrame, _hand_eye: np.ndarray) -> _Slip:
         u, v = slip_pixel(world)
-        half = 2
+        half = PLAN_WINDOW_HALF_PX
         pad = np.pad(frame.depth, half, mode="edge")
         point = point_from_window(world, u, v, pad[v : v + 2 * half + 1, u : u + 2 * half + 1])
         return _Slip(u, v, 0.0, 1.0, with_height(world, point, height))

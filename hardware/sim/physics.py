@@ -135,13 +135,24 @@ def contact_force(
     return finger_force_curve(x), x
 
 
+SLIDE_ENGAGE_MM = 1.5
+"""Finger deflection at which the inflating tip's slide is fully engaged (a lighter press slides less)."""
+SLIDE_TILT_GAIN = 0.3
+"""Extra slide at 90 degrees of tilt, as a share of the flat slide (gravity helps the tip along)."""
+
+
 def slide_mm(
     mat: Material, finger_friction: np.ndarray | float, deflection_mm: np.ndarray | float, tilt_deg: float
 ) -> np.ndarray:
     """How far the inflating index tip slides along alpha: further on smoother layers, less on light contact."""
-    engaged = np.clip(np.asarray(deflection_mm, dtype=np.float64) / 1.5, 0.0, 1.0)
+    engaged = np.clip(np.asarray(deflection_mm, dtype=np.float64) / SLIDE_ENGAGE_MM, 0.0, 1.0)
     lam = math.sin(math.radians(tilt_deg))
-    return mat.slide_mm * (mat.finger_friction / np.asarray(finger_friction)) * engaged * (1.0 + 0.3 * lam)
+    return (
+        mat.slide_mm
+        * (mat.finger_friction / np.asarray(finger_friction))
+        * engaged
+        * (1.0 + SLIDE_TILT_GAIN * lam)
+    )
 
 
 @dataclass(frozen=True)
@@ -182,6 +193,13 @@ class GraspGeometry:
     """False where the contact misses the stack entirely."""
 
 
+FLAP_MIN_MM = 0.5
+"""Smallest flap leg the lift resistance law takes (a contact on or past an edge still lifts a flap this long)."""
+THETA_WIDTH_DEG = 2.5
+"""Width of the tilt window around the material's best tilt (theta_opt_deg) in which the tilt lowers the lift
+resistance (a Gaussian's scale)."""
+
+
 def lift_resistance(
     st: TopState,
     edge_mm: np.ndarray,
@@ -194,13 +212,13 @@ def lift_resistance(
     ``bending_n_mm`` is the layer's bending rigidity (default: the top layer's); the second layer's flap has
     the same geometry as the top layer's, since both would be pushed at the same contact.
     """
-    a = np.maximum(edge_mm, 0.5)
-    b = np.maximum(side_mm, 0.5)
+    a = np.maximum(edge_mm, FLAP_MIN_MM)
+    b = np.maximum(side_mm, FLAP_MIN_MM)
     r = np.hypot(a, b)
     asym = np.abs(a - b) / (a + b)
     m = st.mat
     d = st.bending_n_mm if bending_n_mm is None else bending_n_mm
-    theta_help = 1.0 + m.theta_gain * np.exp(-(((theta_deg - m.theta_opt_deg) / 2.5) ** 2))
+    theta_help = 1.0 + m.theta_gain * np.exp(-(((theta_deg - m.theta_opt_deg) / THETA_WIDTH_DEG) ** 2))
     return R_MIN_N + BEND_FORCE * d * (r / R_REF_MM) ** BEND_EXP * (1.0 + ASYM_GAIN * asym) / theta_help
 
 
@@ -254,6 +272,21 @@ class GraspOdds:
         return (1.0 - self.p_zero) * (1.0 - self.p_multi)
 
 
+LOOSENING_BASE = 0.6
+"""Share of a tilt's loosening (lam) that every trial has, whatever its draw of the per-trial fluffing."""
+LOOSENING_GAIN = 0.8
+"""Share of a tilt's loosening that grows with the per-trial fluffing (0..1): lam = sin(tilt) (base + gain x
+fluffing)."""
+THUMB_SOFT_DEG = 0.6
+"""Width of the logistic edge at THETA_MAX_DEG beyond which the thumb rises over the flap."""
+SIDE_CATCH_PROB = 0.7
+"""Probability of a multi-layer grasp when the pad presses the side edges (within SIDE_CATCH_MM)."""
+GRIND_SOFT_MM = 0.3
+"""Width of the logistic edge at which the rigid base grinds the layers together (past the knuckle)."""
+MULTI_LAYERS = 2
+"""A multi-layer grasp holds two layers or more: the outcome a stack of one layer cannot have."""
+
+
 def grasp_odds(st: TopState, g: GraspGeometry) -> GraspOdds:
     """Outcome probabilities from the contact geometry and the hidden state.
 
@@ -264,26 +297,34 @@ def grasp_odds(st: TopState, g: GraspGeometry) -> GraspOdds:
     press above N*, adhesion, or tilt loosening the stack), or the rigid base grinds.
     """
     m = st.mat
-    lam = math.sin(math.radians(st.tilt_deg)) * (0.6 + 0.8 * st.loosening)
+    lam = math.sin(math.radians(st.tilt_deg)) * (LOOSENING_BASE + LOOSENING_GAIN * st.loosening)
     pen = REACH_MM + THETA_LEVER_MM * np.sin(np.radians(g.theta_deg)) - g.gap_mm
     force, defl = contact_force(pen, st.compliance_mm_n)
     r_lift = lift_resistance(st, g.edge_mm, g.side_mm, g.theta_deg)
     m0 = (st.finger_friction - st.under_friction) * force - r_lift
     touching = g.on_stack & (pen > 0.0) & (g.edge_mm > -PAD_ALPHA_MM / 2) & (g.side_mm > -PAD_BETA_MM / 2)
     p_slide_off = np.where(touching, sigmoid(-m0 / SOFT_N), 1.0)
-    p_thumb = sigmoid((g.theta_deg - THETA_MAX_DEG) / 0.6)
+    p_thumb = sigmoid((g.theta_deg - THETA_MAX_DEG) / THUMB_SOFT_DEG)
     p_zero = 1.0 - (1.0 - p_slide_off) * (1.0 - p_thumb)
 
     r2 = second_layer_resistance(st, g.edge_mm, g.side_mm, g.theta_deg)
     p_drag = sigmoid(-second_layer_margin(st, force, r2, lam) / SOFT_N)
     catch = m.edge_catch_mm + TILT_CATCH_MM * lam
     p_edge = sigmoid((catch + patch_reach_mm(defl) - g.edge_mm) / SOFT_MM)
-    p_side = 0.7 * sigmoid((SIDE_CATCH_MM - g.side_mm) / SOFT_MM)
-    p_grind = sigmoid((defl - (REACH_MM + KNUCKLE_MM)) / 0.3)
+    p_side = SIDE_CATCH_PROB * sigmoid((SIDE_CATCH_MM - g.side_mm) / SOFT_MM)
+    p_grind = sigmoid((defl - (REACH_MM + KNUCKLE_MM)) / GRIND_SOFT_MM)
     p_multi = 1.0 - (1.0 - p_drag) * (1.0 - p_edge) * (1.0 - p_side) * (1.0 - p_grind)
-    if st.remaining < 2:
+    if st.remaining < MULTI_LAYERS:
         p_multi = np.zeros_like(p_multi)
     return GraspOdds(p_zero, p_multi, force)
+
+
+MULTI_PAIR_SHARE = 0.65
+"""Share of the multi-layer grasps that hold exactly two layers."""
+MULTI_TRIPLE_CUM = 0.9
+"""Share of the multi-layer grasps that hold two or three layers (the rest hold four)."""
+MULTI_MAX_EXTRA = 2
+"""Layers a multi-layer grasp holds at most beyond MULTI_LAYERS."""
 
 
 def sample_outcome(odds: GraspOdds, remaining: int, u: np.ndarray) -> int:
@@ -291,8 +332,8 @@ def sample_outcome(odds: GraspOdds, remaining: int, u: np.ndarray) -> int:
     if remaining <= 0 or u[0] < float(odds.p_zero):
         return 0
     if u[1] < float(odds.p_multi):
-        extra = 0 if u[2] < 0.65 else (1 if u[2] < 0.9 else 2)
-        return min(remaining, 2 + extra)
+        extra = 0 if u[2] < MULTI_PAIR_SHARE else (1 if u[2] < MULTI_TRIPLE_CUM else MULTI_MAX_EXTRA)
+        return min(remaining, MULTI_LAYERS + extra)
     return 1
 
 
@@ -319,6 +360,10 @@ def drag_friction(st: TopState, force_n: float, r_lift: float, r2: float = np.in
     return carried, False
 
 
+STICK_ROOT = 3.0
+"""c/a = (1 - Q / (mu N))^(1 / STICK_ROOT): the cube root of Cattaneo and Mindlin's partial slip."""
+
+
 def stick_share(mu_drag: float, mu_finger: float, slid: bool) -> float:
     """Share c/a of the contact patch that sticks to the layer while the pad transmits the drag.
 
@@ -329,7 +374,20 @@ def stick_share(mu_drag: float, mu_finger: float, slid: bool) -> float:
     """
     if slid or mu_finger <= 0.0:
         return 0.0
-    return float(np.clip(1.0 - mu_drag / mu_finger, 0.0, 1.0) ** (1.0 / 3.0))
+    return float(np.clip(1.0 - mu_drag / mu_finger, 0.0, 1.0) ** (1.0 / STICK_ROOT))
+
+
+PATCH_HALF_W_MM = 3.0
+"""Half-width along beta of the fingertip's contact patch at first touch."""
+PATCH_GROWTH_W_MM = 0.8
+"""Growth of that half-width per sqrt(mm) of finger deflection."""
+GAMMA_PER_PRESSURE = 5.0
+"""The elastomer's normal deformation (mm) per mean contact pressure (N / mm^2 of the patch's half-axes'
+product): the field's gamma channel at the patch's centre is this x force / (half-length x half-width)."""
+TEXTURE_SHEAR_SHARE = 0.5
+"""Beta shear of the field per unit of texture-modulated load (the weave or grain deflects the pad sideways)."""
+TILT_BETA_SHEAR_MM = 0.08
+"""Beta shear of the field at 90 degrees of tilt per unit of the patch (gravity pulls the pad downhill)."""
 
 
 def tactile_field(
@@ -354,14 +412,14 @@ def tactile_field(
     if force_n <= 0.0:
         return field
     m = st.mat
-    half_l = 2.0 + 1.8 * math.sqrt(deflection_mm)
-    half_w = 3.0 + 0.8 * math.sqrt(deflection_mm)
+    half_l = PATCH_HALF_MM + PATCH_GROWTH_MM * math.sqrt(deflection_mm)
+    half_w = PATCH_HALF_W_MM + PATCH_GROWTH_W_MM * math.sqrt(deflection_mm)
     rho2 = (GRID_A / half_l) ** 2 + (GRID_B / half_w) ** 2
     patch = np.exp(-rho2) * on_layer
     phase = (2 * math.pi / m.texture_period_mm) * (
         GRID_A * math.cos(direction) + GRID_B * math.sin(direction)
     ) + phase0
-    scale = 5.0 * force_n / (half_l * half_w)
+    scale = GAMMA_PER_PRESSURE * force_n / (half_l * half_w)
     texture = 1.0 + m.texture_amplitude * np.sin(phase)
     load = scale * patch
     gamma = load * texture
@@ -370,11 +428,17 @@ def tactile_field(
     traction = st.finger_friction * (gamma - core)
     lam = math.sin(math.radians(st.tilt_deg))
     field[..., 0] += (-SHEAR_PER_LOAD * traction).astype(np.float32)
-    field[..., 1] += (0.5 * m.texture_amplitude * load * np.cos(phase) + 0.08 * lam * patch).astype(
-        np.float32
-    )
+    field[..., 1] += (
+        TEXTURE_SHEAR_SHARE * m.texture_amplitude * load * np.cos(phase) + TILT_BETA_SHEAR_MM * lam * patch
+    ).astype(np.float32)
     field[..., 2] += gamma.astype(np.float32)
     return field
+
+
+PINCH_RATIO_MAX = 0.995
+"""Largest share of FINGER_FORCE_SAT_N the pinch's force law is inverted at (atanh stays finite)."""
+PINCH_WEIGHT_SHARE = 0.5
+"""Share of the held layers' weight each of the two pinching pads holds."""
 
 
 def pinch_field(force_n: float, weight_n: float, noise: np.ndarray) -> np.ndarray:
@@ -388,14 +452,27 @@ def pinch_field(force_n: float, weight_n: float, noise: np.ndarray) -> np.ndarra
     field = noise.astype(np.float32, copy=True)
     if force_n <= 0.0:
         return field
-    ratio = min(force_n / FINGER_FORCE_SAT_N, 0.995)
+    ratio = min(force_n / FINGER_FORCE_SAT_N, PINCH_RATIO_MAX)
     defl = FINGER_FORCE_SCALE_MM * math.atanh(ratio)
-    half_l = 2.0 + 1.8 * math.sqrt(defl)
-    half_w = 3.0 + 0.8 * math.sqrt(defl)
-    load = 5.0 * force_n / (half_l * half_w) * np.exp(-((GRID_A / half_l) ** 2) - (GRID_B / half_w) ** 2)
-    field[..., 0] += (-SHEAR_PER_LOAD * (0.5 * weight_n / force_n) * load).astype(np.float32)
+    half_l = PATCH_HALF_MM + PATCH_GROWTH_MM * math.sqrt(defl)
+    half_w = PATCH_HALF_W_MM + PATCH_GROWTH_W_MM * math.sqrt(defl)
+    load = (
+        GAMMA_PER_PRESSURE
+        * force_n
+        / (half_l * half_w)
+        * np.exp(-((GRID_A / half_l) ** 2) - (GRID_B / half_w) ** 2)
+    )
+    field[..., 0] += (-SHEAR_PER_LOAD * (PINCH_WEIGHT_SHARE * weight_n / force_n) * load).astype(np.float32)
     field[..., 2] += load.astype(np.float32)
     return field
+
+
+TEXTURE_FORCE_SHARE = 0.25
+"""Beta force on the hand per N of normal force and unit of texture amplitude (the texture's sideways push)."""
+TILT_BETA_FORCE = 0.05
+"""Beta force on the hand per N of normal force at 90 degrees of tilt (gravity pulls the pad downhill)."""
+DRAG_FORCE_SHARE = 0.8
+"""Share of the slip's drag (mu x N) the F/T sees along alpha (the rest goes into the finger's bending)."""
 
 
 def slip_force_h(st: TopState, force_n: float, mu_drag: float, phase0: float, inflated: bool) -> np.ndarray:
@@ -403,8 +480,11 @@ def slip_force_h(st: TopState, force_n: float, mu_drag: float, phase0: float, in
     if force_n <= 0.0:
         return np.zeros(3)
     lam = math.sin(math.radians(st.tilt_deg))
-    f_beta = 0.25 * st.mat.texture_amplitude * force_n * math.sin(phase0) + 0.05 * lam * force_n
-    return np.array([-0.8 * mu_drag * force_n, f_beta, force_n])
+    f_beta = (
+        TEXTURE_FORCE_SHARE * st.mat.texture_amplitude * force_n * math.sin(phase0)
+        + TILT_BETA_FORCE * lam * force_n
+    )
+    return np.array([-DRAG_FORCE_SHARE * mu_drag * force_n, f_beta, force_n])
 
 
 def body_force_n(compliance_mm_n: float, pad_force_n: float) -> float:

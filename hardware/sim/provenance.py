@@ -9,8 +9,9 @@ numeric defaults of the sim's device configs, and the named inline sensor litera
 entry here fails the provenance test. The values are never copied here: the rendered page reads them from the
 code; ``cited`` holds the value a source gives, and the test compares it with the code's.
 
-Literals inside the sim's formulas that are not yet named constants are listed on the page as they are
-(:func:`unnamed_literals`): assumptions until someone names them and gives them an entry.
+A number written straight into the sim's code would escape that enumeration: :func:`unregistered_literals`
+(hardware.sim.provenance_literals) scans the simulated cell's modules for numeric literals that are neither
+registered nor on the short allow-list of non-physical numbers, and :func:`check` fails on each.
 """
 
 from __future__ import annotations
@@ -45,6 +46,8 @@ from hardware.sim.provenance_entries import (
     STACK_FIELDS,
     Spec,
 )
+from hardware.sim.provenance_literals import Found, scan
+from hardware.sim.provenance_named_entries import NAMED_ENTRIES
 from hardware.sim.stacks import STACKS
 from hardware.sim.world import SimConfig
 from hardware.tactile.base import TactileConfig
@@ -80,16 +83,6 @@ SIM_CONFIGS: tuple[type[BaseModel], ...] = (
     HandConfig,
 )
 """Configs whose numeric defaults a simulated cell runs with."""
-FORMULA_MODULES = (
-    "hardware.sim.physics",
-    "hardware.sim.world",
-    "hardware.sim.stacks",
-    "hardware.sim.render",
-    "hardware.sim.perception",
-    "hardware.tactile.sim",
-    "hardware.ft.sim",
-)
-"""Modules whose unnamed formula literals the page lists."""
 _UPPER = re.compile(r"[A-Z][A-Z0-9_]*")
 _SKIPPED_FIELDS = {"name"}
 _SKIPPED_STACK_FIELDS = {"name", "pattern", "description"}
@@ -116,6 +109,35 @@ class Entry:
     target_kind: Kind = "derivation"
     no_perturb: str = ""
     """Why the sensitivity is not measured for this assumption (empty: it is)."""
+
+
+OUTSIDE_SOURCES: dict[str, str] = {
+    "L515": "Intel's L515 specification",
+    "ATI's Gamma": "ATI's Gamma F/T specification",
+    "ISO 216": "ISO 216",
+    "CGPM": "the CGPM's standard gravity",
+    "Fellers": "Fellers and Norman, Pappersteknik",
+    "Niskanen": "Niskanen, Paper Physics",
+    "ASTM D4917": "ASTM D4917/D4918",
+    "TAPPI T 815": "TAPPI T 815/T 816",
+    "Johansson et al.": "Johansson et al., Tappi J. 1998",
+    "Kawabata": "Kawabata, KES",
+    "ISO 536": "ISO 536/ISO 534",
+    "ISO 1183": "ISO 1183",
+    "Contact Mechanics": "Johnson, Contact Mechanics",
+    "ISO/IEC 18004": "ISO/IEC 18004",
+    "OpenCV's geometric transforms": "OpenCV's documentation",
+}
+"""Sources outside the paper that entries cite (the text that names each -> its name on the page). None of
+them was checked against the source's own text: the page marks every entry that cites one. The paper's
+passages, sections, tables and figures are checked against the paper's text (tests/hardware/
+test_sim_provenance.py reads ../shared/paper/ltdom-paper.tex where it is present)."""
+
+
+def unverified(e: Entry) -> list[str]:
+    """The outside sources an entry cites whose text nobody checked the citation against."""
+    text = " ".join((e.source, e.why, e.conflict if isinstance(e.conflict, str) else ""))
+    return sorted({name for key, name in OUTSIDE_SOURCES.items() if key in text})
 
 
 def _numeric(v: Any) -> bool:
@@ -208,7 +230,7 @@ def registry() -> dict[str, Entry]:
     for stack in STACK_FIELDS.materials:
         for field, spec in STACK_FIELDS.fields.items():
             out.setdefault(f"stack.{stack}.{field}", _entry(f"stack.{stack}.{field}", spec))
-    for key, spec in {**MODULE_ENTRIES, **CONFIG_ENTRIES}.items():
+    for key, spec in {**MODULE_ENTRIES, **NAMED_ENTRIES, **CONFIG_ENTRIES}.items():
         out[key] = _entry(key, spec)
     for i in INLINE:
         out[i.name] = Entry(name=i.name, **i.spec)
@@ -229,12 +251,16 @@ class Check:
     """Entries without a source, an assumption without its why, an unknown kind."""
     inline_absent: list[str]
     """Inline entries whose literal is no longer in the function named (stale, as ``stale``)."""
+    literals: list[str] = dataclasses.field(default_factory=list)
+    """Numbers written into the sim's code that no entry covers and no allowed rule explains
+    (hardware.sim.provenance_literals)."""
 
     @property
     def ok(self) -> bool:
-        """Complete and right: no constant without an entry, no wrong citation, nothing malformed. Stale
-        entries (a constant removed from the code) are reported, not failed: they drop off the page."""
-        return not (self.missing or self.mismatched or self.malformed)
+        """Complete and right: no constant without an entry, no unregistered literal, no wrong citation,
+        nothing malformed. Stale entries (a constant removed from the code) are reported, not failed: they
+        drop off the page."""
+        return not (self.missing or self.mismatched or self.malformed or self.literals)
 
 
 def resolved(e: Entry, value: Any) -> Entry:
@@ -271,8 +297,24 @@ def _malformed(e: Entry) -> str | None:
     return None
 
 
-def check() -> Check:
-    """Compare the registry with the constants the code holds now."""
+def _registered_names(module: str) -> frozenset[str]:
+    """A scanned module's top-level names whose values the registry enumerates: its numeric UPPERCASE
+    constants and the sim's config classes defined in it."""
+    mod = importlib.import_module(module)
+    names = {n for n in _module_names(mod) if _numeric(getattr(mod, n))}
+    names |= {c.__name__ for c in SIM_CONFIGS if c.__module__ == module}
+    return frozenset(names)
+
+
+def unregistered_literals(source: Callable[[str], str] | None = None) -> list[Found]:
+    """The numbers written into the sim's code that neither an entry covers nor an allowed rule explains."""
+    inline = frozenset((i.module, i.function, float(i.literal)) for i in INLINE)
+    return scan(_registered_names, inline, source=source)
+
+
+def check(source: Callable[[str], str] | None = None) -> Check:
+    """Compare the registry with the constants the code holds now, and scan the code for unnamed numbers
+    (``source`` replaces a module's source text, for tests)."""
     code, reg = constants(), registry()
     mismatched = [
         f"{n}: code {code[n]!r}, source {cited_value(e)!r}"
@@ -281,56 +323,10 @@ def check() -> Check:
     ]
     malformed = [m for m in (_malformed(e) for e in reg.values()) if m is not None]
     absent = [i.name for i in INLINE if not i.present()]
-    return Check(sorted(set(code) - set(reg)), sorted(set(reg) - set(code)), mismatched, malformed, absent)
-
-
-def _literal_value(node: ast.AST) -> float | None:
-    if (
-        isinstance(node, ast.Constant)
-        and isinstance(node.value, int | float)
-        and not isinstance(node.value, bool)
-    ):
-        return float(node.value)
-    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
-        inner = _literal_value(node.operand)
-        return None if inner is None else -inner
-    return None
-
-
-_TRIVIAL = {0.0, 1.0, -1.0, 2.0}
-
-
-def _function_literals(fn: ast.AST) -> list[float]:
-    """Numeric literals in a function's body, not counting 0, +/-1, 2, subscripts and docstrings."""
-    skip: set[int] = set()
-    for node in ast.walk(fn):
-        if isinstance(node, ast.Subscript):
-            skip |= {id(n) for n in ast.walk(node.slice)}
-        if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub):
-            skip.add(id(node.operand))
-    found = []
-    for node in ast.walk(fn):
-        v = None if id(node) in skip else _literal_value(node)
-        if v is not None and v not in _TRIVIAL:
-            found.append(v)
-    return sorted(set(found))
-
-
-def unnamed_literals() -> dict[str, list[float]]:
-    """``module:function`` -> the distinct unnamed numeric literals of its formulas (sorted), for the page."""
-    out: dict[str, list[float]] = {}
-    for modname in FORMULA_MODULES:
-        mod = importlib.import_module(modname)
-        tree = ast.parse(inspect.getsource(mod))
-        for node in ast.walk(tree):
-            if isinstance(node, ast.ClassDef):
-                for sub in node.body:
-                    if isinstance(sub, ast.FunctionDef) and (lits := _function_literals(sub)):
-                        out[f"{modname.removeprefix('hardware.')}:{node.name}.{sub.name}"] = lits
-        for node in tree.body:
-            if isinstance(node, ast.FunctionDef) and (lits := _function_literals(node)):
-                out[f"{modname.removeprefix('hardware.')}:{node.name}"] = lits
-    return dict(sorted(out.items()))
+    literals = [str(f) for f in unregistered_literals(source)]
+    return Check(
+        sorted(set(code) - set(reg)), sorted(set(reg) - set(code)), mismatched, malformed, absent, literals
+    )
 
 
 def objects_with(material: str) -> list[str]:
@@ -356,5 +352,6 @@ __all__ = [
     "objects_with",
     "registry",
     "resolved",
-    "unnamed_literals",
+    "unregistered_literals",
+    "unverified",
 ]

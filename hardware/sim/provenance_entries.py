@@ -98,7 +98,7 @@ MATERIAL_FIELDS = FieldTable(
     {
         "per_layer_thickness": assume(
             "flag",
-            "Table S3 gives ranges; a paper stack draws one value in it, a booklet's fabric swatches (different "
+            "Table S6 gives ranges; a paper stack draws one value in it, a booklet's fabric swatches (different "
             "cloths) each draw their own",
             no_perturb=NOT_SCALAR,
         ),
@@ -141,7 +141,8 @@ MATERIAL_FIELDS = FieldTable(
         ),
         "theta_gain": assume("1", "how much that tilt lowers the lift resistance (stiff paper gains most)"),
         "texture_amplitude": assume(
-            "1", "surface texture's modulation of the contact pressure (Fig. 8B/F/G)"
+            "1",
+            "surface texture's modulation of the contact pressure (Fig. 8F/G: the tactile responses differ between layers)",
         ),
         "texture_period_mm": assume("mm", "spatial period of the texture (weave, paper grain)"),
         "depth_noise_mm": assume("mm", "per-pixel depth noise on this surface", source=_L515),
@@ -151,7 +152,7 @@ MATERIAL_FIELDS = FieldTable(
         "depth_bias_mean_mm": assume("mm", "mean depth error: clear films read too deep", source=_L515),
         "density_g_cm3": assume(
             "g/cm^3",
-            "apparent density; with Table S3's thickness it gives the layer's weight per area (the F/T's held "
+            "apparent density; with Table S6's thickness it gives the layer's weight per area (the F/T's held "
             "weight, the second layer's sliding friction)",
         ),
         "color_bgr": assume(
@@ -174,14 +175,17 @@ def _s3(row: str, cited: tuple[float, float]) -> Spec:
     lo, hi = cited
     text = f"{lo:g}" if lo == hi else f"{lo:g}-{hi:g}"
     return sourced(
-        "mm", "paper", f"Table S3 ('Object thickness in experiments', label tab:s3): {row} {text} mm", cited
+        "mm",
+        "paper",
+        f"Table S6 ('Object thickness in experiments (mm)'; its LaTeX label is tab:s3): {row} {text} mm",
+        cited,
     )
 
 
 _PAPER_E = (
     "D = E t^3 / 12 per unit width, with the in-plane elastic modulus E of the sheet (printing papers about 2 to "
     "8 GPa between cross and machine direction: C. Fellers and B. Norman, Pappersteknik, KTH 1998; K. Niskanen "
-    "(ed.), Paper Physics, 2nd ed., 2008) and Table S3's thickness t"
+    "(ed.), Paper Physics, 2nd ed., 2008) and Table S6's thickness t"
 )
 _PAPER_MU = (
     "paper on itself, static, as the horizontal- and inclined-plane methods measure it (ASTM D4917/D4918, "
@@ -198,7 +202,7 @@ _KES = (
 def _grammage(grams: float, thickness_mm: float, what: str) -> Spec:
     return assume(
         "g/cm^3",
-        f"{what}: {grams:g} g/m^2 at {thickness_mm:g} mm (Table S3) is {grams / thickness_mm / 1000:.2f} g/cm^3; "
+        f"{what}: {grams:g} g/m^2 at {thickness_mm:g} mm (Table S6) is {grams / thickness_mm / 1000:.2f} g/cm^3; "
         "the paper gives no grammage",
     )
 
@@ -208,13 +212,13 @@ _MECHANICS_ENTRIES: dict[tuple[str, str], Spec] = {
         "g/cm^3",
         "the common office grade, 80 g/m^2 at about 0.10 mm caliper (grammage and caliper as ISO 536 and ISO 534 "
         "measure them; these are test methods, not a measurement of this paper, and the paper gives neither), "
-        "i.e. 0.8 g/cm^3 at Table S3's thicker end; thinner sheets of the same furnish weigh less (areal density "
+        "i.e. 0.8 g/cm^3 at Table S6's thicker end; thinner sheets of the same furnish weigh less (areal density "
         "= density x thickness)",
     ),
     ("coated_paper", "density_g_cm3"): assume(
         "g/cm^3",
         "coated printing papers are denser than uncoated ones (about 1.0 to 1.3 g/cm^3, the coating's pigment); at "
-        "Table S3's 0.05 mm that is a lightweight coated grade of about 60 g/m^2 (the former 115 g/m^2 implied "
+        "Table S6's 0.05 mm that is a lightweight coated grade of about 60 g/m^2 (the former 115 g/m^2 implied "
         "2.3 g/cm^3, denser than any paper)",
     ),
     ("plastic_paper", "density_g_cm3"): assume(
@@ -228,7 +232,7 @@ _MECHANICS_ENTRIES: dict[tuple[str, str], Spec] = {
     ("cloth", "density_g_cm3"): _grammage(160.0, 0.7, "a T-shirt jersey of 160 g/m^2 (sold at 140-200)"),
     ("baking_paper", "density_g_cm3"): assume(
         "g/cm^3",
-        "greaseproof and siliconised papers are dense (about 1.0 to 1.2 g/cm^3); at Table S3's 0.025 mm about "
+        "greaseproof and siliconised papers are dense (about 1.0 to 1.2 g/cm^3); at Table S6's 0.025 mm about "
         "28 g/m^2 (the former 40 g/m^2 implied 1.6 g/cm^3)",
     ),
     ("pancake_wrap", "density_g_cm3"): assume("g/cm^3", "a cooked thin pancake, half the density of water"),
@@ -304,7 +308,7 @@ MATERIAL_ENTRIES: dict[tuple[str, str], Spec] = {
     ("baking_paper", "thickness_mm"): _s3("baking paper", (0.025, 0.025)),
     ("pancake_wrap", "thickness_mm"): _s3("pancake wrap", (1.0, 1.0)),
     ("plastic_bag", "thickness_mm"): assume(
-        "mm", "a thin film bag; S2 uses bags but Table S3 has no row for them"
+        "mm", "a thin film bag; S2 uses bags but Table S6 has no row for them"
     ),
     ("printer_paper", "adhesion_prob"): Spec(
         unit="1",
@@ -326,7 +330,7 @@ MATERIAL_ENTRIES: dict[tuple[str, str], Spec] = {
         ),
     ),
 }
-"""Entries of one material's field (a Table S3 row, or a noted conflict with a source)."""
+"""Entries of one material's field (a Table S6 row, or a noted conflict with a source)."""
 
 # ---------------------------------------------------------------- stacks
 
@@ -371,7 +375,7 @@ def _a_size(size: str, dims: tuple[float, float]) -> Spec:
     return sourced(
         "mm",
         "paper",
-        f"S10, the size table ('Success rates across different object sizes'): printer paper {paper}; {paper} is "
+        f"S10, Table S5 ('Success rates (%) across different object sizes'): printer paper {paper}; {paper} is "
         f"{dims[0]:g} x {dims[1]:g} mm by ISO 216; S10: the medium size is the main text's objects",
         dims,
     )
@@ -381,7 +385,7 @@ def _towel(size: str, side: float) -> Spec:
     return sourced(
         "mm",
         "paper",
-        f"S10, the size table ('Success rates across different object sizes'): towel {side / 10:g}x{side / 10:g} cm ({size})",
+        f"S10, Table S5 ('Success rates (%) across different object sizes'): towel {side / 10:g}x{side / 10:g} cm ({size})",
         (side, side),
     )
 
@@ -612,7 +616,7 @@ MODULE_ENTRIES: dict[str, Spec] = {
     "trial.CROP_PX": sourced(
         "px",
         "paper",
-        "S5 and its table 'Dimensionality of observations': the visual observation is a 40x40 depth crop around the slip point",
+        "S5 and its Table S2 ('Dimensionality of observations'): the visual observation is a 40x40 depth crop around the slip point",
         40,
     ),
     "trial.HEIGHT_PX": assume(
@@ -621,7 +625,7 @@ MODULE_ENTRIES: dict[str, Spec] = {
     "tactile.base.FIELD_SHAPE": sourced(
         "cells",
         "paper",
-        "S5 and its table 'Dimensionality of observations': touch is a 25x25x3 deformation field per fingertip",
+        "S5 and its Table S2 ('Dimensionality of observations'): touch is a 25x25x3 deformation field per fingertip",
         (25, 25, 3),
     ),
 }

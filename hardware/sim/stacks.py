@@ -131,6 +131,34 @@ class Layers:
 # graspable like the others and a stack always runs out and gets recycled.
 
 
+THICKNESS_CV = 0.03
+"""Per-layer spread (std over mean) of the thickness of a paper stack's sheets around the stack's own draw."""
+DRAW_CLIP_SD = 2.5
+"""Per-layer Gaussian draws (frictions, bending, shade) are clipped at this many standard deviations."""
+ADHESION_LOG_SD = 0.5
+"""Std of the log of a layer's adhesion probability around its material's (lognormal per layer)."""
+ADHESION_LOG_SHIFT = ADHESION_LOG_SD**2 / 2
+"""The lognormal's mean correction, sd^2 / 2, so that the layers' mean adhesion is the material's."""
+WEAR_SPREAD_BASE = 0.6
+"""A layer's starting compression is the stack's wear times (base + spread x a uniform draw) of its maximum."""
+WEAR_SPREAD = 0.4
+"""See WEAR_SPREAD_BASE: how much the starting compression varies between layers."""
+SHADE_CV = 0.06
+"""Per-layer spread of a layer's brightness (colour image only)."""
+SHADE_NOISE_BGR = 6.0
+"""Per-layer, per-channel std of a layer's colour (colour image only)."""
+SWATCH_SHADE_LOW_BGR = -35.0
+"""A booklet's swatches differ clearly in colour: each channel drawn uniformly in [low, high] of the base."""
+SWATCH_SHADE_HIGH_BGR = 45.0
+"""See SWATCH_SHADE_LOW_BGR."""
+BENDING_LOG_SD = 0.1
+"""Std of the log of a layer's bending rigidity around its material's (per-layer variation)."""
+SHADE_MIN_BGR = 70.0
+"""Darkest a layer's colour channel gets: brighter than the support plane (colour image only)."""
+SHADE_MAX_BGR = 252.0
+"""Brightest a layer's colour channel gets: below the 8-bit ceiling (colour image only)."""
+
+
 def draw_layers(spec: StackSpec, n: int, rng: np.random.Generator, wear: float = 0.0) -> Layers:
     """Every layer's own thickness, frictions, adhesion, curl, edge offset, texture phase and shade."""
     mats = spec.materials(n)
@@ -142,9 +170,9 @@ def draw_layers(spec: StackSpec, n: int, rng: np.random.Generator, wear: float =
             t0[i] = rng.uniform(lo, hi)
         else:
             base = stack_t.setdefault(m.name, float(rng.uniform(lo, hi)))
-            t0[i] = base * (1.0 + 0.03 * float(rng.standard_normal()))
+            t0[i] = base * (1.0 + THICKNESS_CV * float(rng.standard_normal()))
     t0 *= spec.plies
-    g = rng.standard_normal((n, 4)).clip(-2.5, 2.5)
+    g = rng.standard_normal((n, 4)).clip(-DRAW_CLIP_SD, DRAW_CLIP_SD)
     cv = np.array([m.friction_cv for m in mats])
     mu_f = np.array([m.finger_friction for m in mats]) * (1.0 + cv * g[:, 0])
     nominal_under = np.array([interface_friction(mats[i], mats[min(i + 1, n - 1)]) for i in range(n)])
@@ -152,17 +180,19 @@ def draw_layers(spec: StackSpec, n: int, rng: np.random.Generator, wear: float =
     slippery = rng.random(n) < np.array([m.slippery_prob for m in mats])
     slippery[-1] = False
     under = np.where(slippery, under * SLIPPERY_FACTOR, under)
-    adhesion = np.array([m.adhesion_prob for m in mats]) * np.exp(0.5 * rng.standard_normal(n) - 0.125)
+    adhesion = np.array([m.adhesion_prob for m in mats]) * np.exp(
+        ADHESION_LOG_SD * rng.standard_normal(n) - ADHESION_LOG_SHIFT
+    )
     adhesion[-1] = 0.0
     cmax = np.array([m.compress_max for m in mats])
-    compression = cmax * np.clip(wear * (0.6 + 0.4 * rng.random(n)), 0.0, 1.0)
+    compression = cmax * np.clip(wear * (WEAR_SPREAD_BASE + WEAR_SPREAD * rng.random(n)), 0.0, 1.0)
     curl = np.abs(rng.standard_normal(n)) * np.array([m.curl_mm for m in mats]) * spec.curl_scale
     offset = rng.standard_normal((n, 2)) * spec.misalign_mm
     base_rgb = np.array([m.color_bgr for m in mats], dtype=np.float64)
-    shade = base_rgb * (1.0 + 0.06 * g[:, 3:4]) + rng.normal(0.0, 6.0, (n, 3))
+    shade = base_rgb * (1.0 + SHADE_CV * g[:, 3:4]) + rng.normal(0.0, SHADE_NOISE_BGR, (n, 3))
     for i, m in enumerate(mats):
         if m.per_layer_thickness:  # swatches of a booklet: clearly different colours
-            shade[i] = np.array(m.color_bgr) + rng.uniform(-35.0, 45.0, 3)
+            shade[i] = np.array(m.color_bgr) + rng.uniform(SWATCH_SHADE_LOW_BGR, SWATCH_SHADE_HIGH_BGR, 3)
     return Layers(
         material=mats,
         thickness0_mm=t0,
@@ -170,12 +200,12 @@ def draw_layers(spec: StackSpec, n: int, rng: np.random.Generator, wear: float =
         finger_friction=mu_f,
         under_friction=under,
         adhesion_prob=adhesion,
-        bend_mult=np.exp(0.1 * g[:, 2]),
+        bend_mult=np.exp(BENDING_LOG_SD * g[:, 2]),
         curl_mm=curl,
         offset_mm=offset,
         texture_phase=rng.uniform(0.0, 2 * np.pi, n),
         texture_dir=rng.uniform(0.0, np.pi, n),
-        color_bgr=np.clip(shade, 70.0, 252.0),
+        color_bgr=np.clip(shade, SHADE_MIN_BGR, SHADE_MAX_BGR),
     )
 
 

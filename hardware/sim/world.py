@@ -41,6 +41,26 @@ TURN_S = 4.0
 RECYCLE_S = 20.0
 """Simulated time of the recycling mechanism."""
 SLIP_DIRECTION_TOL_DEG = 1e-9
+LOOSENING_START = 0.5
+"""The layers' fluffing before the first episode draws its own (every episode redraws it, 0..1)."""
+COMPRESSED_COMPLIANCE_LOSS = 0.6
+"""Share of a layer's compliance lost once it is compressed to its maximum (flattened fabric is stiffer)."""
+TOP_FLOOR_SHARE = 0.5
+"""The top never reads lower than this share of the bottom layer's fresh thickness (fluff cannot sink it)."""
+RESET_COMPRESSION_KEEP = 0.9
+"""Share of its compression a layer keeps through the recycler's reset (compressed fabric recovers a little)."""
+LAST_LAYER_NEXT_FRICTION = 10.0
+"""Friction under the second layer when the top layer is the last one: there is no second layer (a stack of
+one cannot give a multi-layer grasp), so a value no press can overcome."""
+ARM_SETTLE_S = 0.3
+"""Simulated time of every arm move besides its travel."""
+ARM_SPEED_M_S = 0.1
+"""Simulated speed of the arm's travel."""
+COMPRESS_NEXT_SHARE = 0.5
+"""Share of a grasp's compression the second layer takes (the top one takes it all)."""
+ORACLE_COARSE_MARGIN = 0.01
+"""Success probability by which the coarse grid's best action must beat the fine grid's for the oracle to
+take it (it prefers the fine space)."""
 
 
 @dataclass(frozen=True)
@@ -142,7 +162,7 @@ class SimWorld:
         self.ft_bias = np.zeros(6)
         self.corner_xy = np.array(cfg.corner_xy_m, dtype=np.float64)
         self.yaw_deg = cfg.stack_yaw_deg
-        self.loosening = 0.5
+        self.loosening = LOOSENING_START
         self.stuck = False
         self.fluff_mm = 0.0
         self.layer_index = 0
@@ -180,7 +200,7 @@ class SimWorld:
         self._pre_mm = np.concatenate([np.cumsum(t0[::-1])[::-1], [0.0]])
         comp = np.array([m.compressibility for m in self.layers.material])
         cmax = np.array([max(m.compress_max, 1e-9) for m in self.layers.material])
-        per = t * comp * (1.0 - 0.6 * self.layers.compression / cmax)
+        per = t * comp * (1.0 - COMPRESSED_COMPLIANCE_LOSS * self.layers.compression / cmax)
         self._compliance = np.concatenate([np.cumsum(per[::-1])[::-1], [0.0]]) + ph.SUPPORT_COMPLIANCE_MM_N
 
     @property
@@ -201,7 +221,8 @@ class SimWorld:
         if self.layer_index >= self.n_layers:
             return 0.0
         return max(
-            float(self._heights_mm[self.layer_index]) + self.fluff_mm, 0.5 * self.layers.thickness0_mm[-1]
+            float(self._heights_mm[self.layer_index]) + self.fluff_mm,
+            TOP_FLOOR_SHARE * self.layers.thickness0_mm[-1],
         )
 
     def pre_measured_mm(self) -> float:
@@ -299,7 +320,7 @@ class SimWorld:
         """Recycler: all layers back, hand empty; compressed fabric recovers a little."""
         self.layer_index = 0
         self.held = 0
-        self.layers.compression *= 0.9
+        self.layers.compression *= RESET_COMPRESSION_KEEP
         self._recompute_heights()
         self._new_episode()
         self.advance(RECYCLE_S)
@@ -309,7 +330,7 @@ class SimWorld:
         k = min(self.layer_index, self.n_layers - 1)
         L = self.layers
         j = min(k + 1, self.n_layers - 1)
-        nxt = float(L.under_friction[j]) if k + 1 < self.n_layers else 10.0
+        nxt = float(L.under_friction[j]) if k + 1 < self.n_layers else LAST_LAYER_NEXT_FRICTION
         return ph.TopState(
             mat=L.material[k],
             finger_friction=float(L.finger_friction[k]),
@@ -378,7 +399,7 @@ class SimWorld:
         self.arm_stopped = False
         self._contact_key = None
         self._to_plant("move")
-        self.advance(0.3 + d / 0.1)
+        self.advance(ARM_SETTLE_S + d / ARM_SPEED_M_S)
 
     def place(self, pose: Pose) -> None:
         """Where the arm is when its driver starts: no motion, nothing commanded."""
@@ -431,7 +452,7 @@ class SimWorld:
     def _compress(self, force_n: float) -> None:
         """Repeated grasps flatten fabric: the top layer most, the one below half as much."""
         L = self.layers
-        for k, share in ((self.layer_index, 1.0), (self.layer_index + 1, 0.5)):
+        for k, share in ((self.layer_index, 1.0), (self.layer_index + 1, COMPRESS_NEXT_SHARE)):
             if k < self.n_layers:
                 m = L.material[k]
                 gain = min(1.0, m.compress_rate * force_n * share)
@@ -580,7 +601,7 @@ class SimWorld:
             p = ph.grasp_odds(st, geo).p_one
             i = int(np.argmax(p))
             cand = (sel, np.array([xs.flat[i], zs.flat[i], ts.flat[i]]), float(p.flat[i]))
-            if best is None or cand[2] > best[2] + 0.01:
+            if best is None or cand[2] > best[2] + ORACLE_COARSE_MARGIN:
                 best = cand
         assert best is not None
         return best

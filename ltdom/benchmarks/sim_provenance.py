@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from hardware.sim import provenance as pv
+from hardware.sim import provenance_literals as pl
 
 PAGE = Path("docs/sim-provenance.md")
 SENSITIVITY = Path("bench/sim_sensitivity.json")
@@ -86,6 +87,8 @@ def _row(name: str, e: pv.Entry, value: Any, sens: Mapping[str, Any] | None) -> 
         source = f"{e.source}. Why: {e.why}"
     if e.conflict:
         source += f". **Conflict:** {e.conflict}"
+    if outside := pv.unverified(e):
+        source += f". **Citation not verified against the source:** {', '.join(outside)}"
     short = name.split(".", 2)[-1] if group_of(name) in ("material", "stack") else name
     cells = [f"`{short}`", fmt(value), e.unit, e.kind, source, sensitivity_text(name, e, value, sens)]
     return "| " + " | ".join(_cell(c) for c in cells) + " |"
@@ -202,20 +205,46 @@ def _conflicts(entries: Mapping[str, pv.Entry], values: Mapping[str, Any]) -> li
     return ["## Conflicts with sources", "", *rows, ""]
 
 
-def _unnamed() -> list[str]:
-    lits = pv.unnamed_literals()
-    rows = [f"| `{k}` | {', '.join(f'{v:g}' for v in vs)} |" for k, vs in lits.items()]
+def _literals() -> list[str]:
+    found = pv.unregistered_literals()
+    rows = [f"| `{r}` | {_cell(why)} |" for r, why in pl.ALLOWED.items()]
+    listed = [f"- `{f}`" for f in found] or [
+        "None: every number in the scanned modules is registered or allowed."
+    ]
     return [
-        "## Unnamed literals in the sim's formulas",
+        "## Numbers in the sim's code",
         "",
-        "Numbers written into the formulas of the sim's modules (not counting 0, 1, -1, 2 and indices), listed "
-        "from the code: unit conversions and numerical guards, and model constants. The model constants among "
-        "them are assumptions without a name, an entry or a measured sensitivity until they become named "
-        "constants.",
+        "Every numeric literal of the simulated cell's modules ("
+        + ", ".join(f"`{m}`" for m in pl.SCAN_MODULES)
+        + ") is either a registered constant's value (above) or one of these non-physical numbers; "
+        "hardware.sim.provenance_literals scans the syntax trees, and `ltdom sim provenance --check` (run by "
+        "`make test`) fails on any other.",
         "",
-        "| function | literals |",
+        "| allowed | why it is no constant of the cell |",
         "|---|---|",
         *rows,
+        "",
+        "Unregistered numbers now:",
+        "",
+        *listed,
+        "",
+    ]
+
+
+def _unverified(entries: Mapping[str, pv.Entry]) -> list[str]:
+    marked = {n: pv.unverified(e) for n, e in entries.items()}
+    marked = {n: m for n, m in marked.items() if m}
+    if not marked:
+        return []
+    sources = sorted({s for m in marked.values() for s in m})
+    return [
+        "## Citations not verified against their sources",
+        "",
+        f"{len(marked)} entries cite a source outside the paper whose own text was not checked: "
+        + "; ".join(sources)
+        + ". Each such row says so (**Citation not verified against the source**); its value is as the entry "
+        "states it, not confirmed. The paper's passages, sections, tables and figures the entries cite were "
+        "checked against the paper's text.",
         "",
     ]
 
@@ -233,8 +262,9 @@ def render(sens: Mapping[str, Any] | None) -> str:
         *_intro(entries, sens),
         *_ranking(entries, values, sens),
         *_conflicts(entries, values),
+        *_unverified(entries),
         *_tables(entries, values, sens),
-        *_unnamed(),
+        *_literals(),
     ]
     return "\n".join(lines).rstrip() + "\n"
 

@@ -46,6 +46,7 @@ def provenance(
         *(f"no entry: {n}" for n in c.missing),
         *(f"cited value differs: {m}" for m in c.mismatched),
         *(f"malformed: {m}" for m in c.malformed),
+        *(f"a number in the sim's code without an entry (name it, register it): {m}" for m in c.literals),
     ]
     if sensitivity:
         from ltdom.benchmarks.sim_sensitivity import sensitivity as measure

@@ -9,6 +9,7 @@ import pytest
 import typer
 
 from hardware.sim import provenance as pv
+from hardware.sim import provenance_literals as pl
 from ltdom.benchmarks import sim_provenance as page
 from ltdom.benchmarks import sim_sensitivity as sens
 from ltdom.commands import REPO
@@ -24,7 +25,7 @@ def test_the_committed_page_is_what_the_registry_renders() -> None:
 
 def test_the_page_shows_every_constant_with_its_value_and_kind() -> None:
     text = page.render(None)
-    assert "| `thickness_mm` | (0.05, 0.1) | mm | paper | Table S3" in text
+    assert "| `thickness_mm` | (0.05, 0.1) | mm | paper | Table S6" in text
     assert "`trial.SLIP_STANDOFF_MM` | 3 | mm | paper" in text
     assert "not measured yet" in text
     for name in pv.constants():
@@ -99,3 +100,19 @@ def test_merge_keeps_the_other_constants_and_records_each_ones_commit() -> None:
     assert got["cpu_s"] == 11.0
     pruned = sens.merge(old, new, "bbb", known={"a.Z", "a.Y"})  # a.X left the code
     assert set(pruned["constants"]) == {"a.Z"} and set(pruned["not_measured"]) == {"a.Y"}
+
+
+def test_check_mode_fails_on_a_number_planted_in_a_sim_module(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "p.md"
+    out.write_text(page.render(page.load_sensitivity(REPO)))
+    original = pl.module_source
+    planted = original("hardware.sim.stacks").replace(
+        "* (1.0 + THICKNESS_CV * float(", "* (1.0 + 0.031 * float("
+    )
+    monkeypatch.setattr(pl, "module_source", lambda m: planted if m == "hardware.sim.stacks" else original(m))
+    with pytest.raises(typer.Exit) as failed:
+        provenance(check=True, page_path=out)
+    assert failed.value.exit_code == 1
+    assert "hardware.sim.stacks:" in capsys.readouterr().err
