@@ -17,6 +17,14 @@ DEPTH_RENDER_ONLY = (
     "the rendered depth image only: the fast camera and the oracle do not read it (render=True trials do)"
 )
 SIM_TIME = "simulated time only"
+TILT0 = (
+    " (the sensitivity runs at the training tilt, 0 degrees, where lam = 0 and this does nothing: its effect on "
+    "tilted stacks is not measured)"
+)
+OUTCOME_ONLY = (
+    " (it decides how many layers a failed grasp holds, not which action succeeds, so the oracle's cell does not "
+    "move)"
+)
 
 
 def _adhesion_shift() -> float:
@@ -37,7 +45,9 @@ _PHYSICS: dict[str, Spec] = {
         "a light press (small deflection) slides the inflating tip less; full slide from this deflection on",
     ),
     "sim.physics.SLIDE_TILT_GAIN": assume(
-        "1", "gravity along the tilted stack helps the tip slide (Results B: tilt changes the interactions)"
+        "1",
+        "gravity along the tilted stack helps the tip slide (Results B: tilt changes the interactions)"
+        + TILT0,
     ),
     "sim.physics.FLAP_MIN_MM": assume(
         "mm", "keeps the lift resistance law finite at and past an edge (a flap has some length)"
@@ -48,10 +58,10 @@ _PHYSICS: dict[str, Spec] = {
         "distributes the force between the fingers); of the order of the fine grid's 1 degree step (S5)",
     ),
     "sim.physics.LOOSENING_BASE": assume(
-        "1", "a tilted stack always loosens somewhat (Results B: friction diminishes with tilt)"
+        "1", "a tilted stack always loosens somewhat (Results B: friction diminishes with tilt)" + TILT0
     ),
     "sim.physics.LOOSENING_GAIN": assume(
-        "1", "and by a per-trial amount (gravity fluffs the layers differently each time)"
+        "1", "and by a per-trial amount (gravity fluffs the layers differently each time)" + TILT0
     ),
     "sim.physics.THUMB_SOFT_DEG": assume(
         "deg", "how sharply the thumb misses the flap beyond THETA_MAX_DEG (a logistic edge's width)"
@@ -74,11 +84,13 @@ _PHYSICS: dict[str, Spec] = {
     "sim.physics.MULTI_PAIR_SHARE": assume(
         "1",
         "how many layers a multi-layer grasp holds decides only the reported count (S3: multi-layer grasps, "
-        "without a distribution)",
+        "without a distribution)" + OUTCOME_ONLY,
     ),
-    "sim.physics.MULTI_TRIPLE_CUM": assume("1", "see MULTI_PAIR_SHARE: the rest of that distribution"),
+    "sim.physics.MULTI_TRIPLE_CUM": assume(
+        "1", "see MULTI_PAIR_SHARE: the rest of that distribution" + OUTCOME_ONLY
+    ),
     "sim.physics.MULTI_MAX_EXTRA": assume(
-        "layers", "see MULTI_PAIR_SHARE: a multi-layer grasp holds at most four layers"
+        "layers", "see MULTI_PAIR_SHARE: a multi-layer grasp holds at most four layers" + OUTCOME_ONLY
     ),
     "sim.physics.STICK_ROOT": sourced(
         "1",
