@@ -1,6 +1,6 @@
-"""Materials of the surrogate: one row per Table S3 entry plus plastic bags.
+"""Materials of the surrogate: one row per Table S6 entry plus plastic bags.
 
-Physical properties first: thickness (Table S3), density (areal density = density x thickness), bending
+Physical properties first: thickness (Table S6), density (areal density = density x thickness), bending
 rigidity, the fingertip's and the interlayer static friction, and adhesion per attempt; the rest are surrogate
 parameters of the closed-form margins. Each value's source, or its mark as an assumption, is in the provenance
 registry (hardware/sim/provenance.py, docs/sim-provenance.md); docs/sim.md maps each one to what it
@@ -21,7 +21,7 @@ class Material:
 
     name: str
     thickness_mm: tuple[float, float]
-    """Table S3 range; a paper stack draws one value in it, a fabric booklet draws every layer in it."""
+    """Table S6 range; a paper stack draws one value in it, a fabric booklet draws every layer in it."""
     per_layer_thickness: bool
     """True: each layer draws its own thickness in the range (swatches of a booklet); False: one per stack."""
     bending_n_mm: float

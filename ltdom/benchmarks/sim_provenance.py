@@ -216,7 +216,8 @@ def _literals() -> list[str]:
         "",
         "Every numeric literal of the simulated cell's modules ("
         + ", ".join(f"`{m}`" for m in pl.SCAN_MODULES)
-        + ") is either a registered constant's value (above) or one of these non-physical numbers; "
+        + ") is either the value of a registered constant above (a module constant, a config default, a field "
+        "of the material and stack tables, an inline sensor literal) or one of these non-physical numbers; "
         "hardware.sim.provenance_literals scans the syntax trees, and `ltdom sim provenance --check` (run by "
         "`make test`) fails on any other.",
         "",
