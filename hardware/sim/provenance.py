@@ -46,7 +46,7 @@ from hardware.sim.provenance_entries import (
     STACK_FIELDS,
     Spec,
 )
-from hardware.sim.provenance_literals import Found, scan
+from hardware.sim.provenance_literals import SCAN_MODULES, Found, scan
 from hardware.sim.provenance_named_entries import NAMED_ENTRIES
 from hardware.sim.stacks import STACKS
 from hardware.sim.world import SimConfig
@@ -56,23 +56,8 @@ Kind = Literal["paper", "measurement", "datasheet", "derivation", "assumption"]
 KINDS: tuple[str, ...] = get_args(Kind)
 
 SIM_MODULES = (
-    "hardware.sim.materials",
-    "hardware.sim.physics",
-    "hardware.sim.world",
-    "hardware.sim.render",
-    "hardware.sim.stacks",
-    "hardware.sim.perception",
-    "hardware.sim.trials",
-    "hardware.sim.identity",
-    "hardware.sim.plant",
-    "hardware.trial",
+    *(m for m in SCAN_MODULES if m != "hardware.sim.version"),
     "hardware.tactile.base",
-    "hardware.tactile.sim",
-    "hardware.ft.sim",
-    "hardware.camera.sim",
-    "hardware.hand.sim",
-    "hardware.arm.sim",
-    "hardware.recycler.sim",
 )
 """Modules whose UPPERCASE numeric module-level constants are constants of the simulated cell."""
 SIM_CONFIGS: tuple[type[BaseModel], ...] = (
