@@ -33,9 +33,10 @@ from hardware.factory import CellConfig
 from hardware.sim.materials import MATERIALS
 from hardware.sim.stacks import STACKS
 from hardware.sim.trials import SimTrials
+from hardware.sim.version import SIM_VERSION
 from hardware.sim.world import SimConfig
 from learner.trainer import DualSAC
-from ltdom.commands import write_json
+from ltdom.commands import stamp, write_json
 from shared.config import ConfigError, SACConfig
 from shared.messages import Episode, Mode, Observation, PolicyParams
 from shared.networks import Variant, parse_variant
@@ -535,7 +536,13 @@ def aggregate(runs: list[dict[str, Any]], curve_bin: int) -> dict[str, Any]:
 def run_one(opts: BenchOptions, variant: Variant, seed: int, log: Callable[[str], None]) -> dict[str, Any]:
     """Train one variant with one seed, evaluate at ``opts.at`` and at the end."""
     scenarios = opts.scenarios if opts.scenarios is not None else default_scenarios()[0]
-    record: dict[str, Any] = {"variant": variant.value, "seed": seed, "episodes": opts.episodes}
+    record: dict[str, Any] = {
+        "variant": variant.value,
+        "seed": seed,
+        "episodes": opts.episodes,
+        "sim_version": SIM_VERSION,
+        "commit": stamp()["commit"],
+    }
 
     def on_eval(done: int, policy: DualPolicy) -> None:
         t = time.perf_counter()
@@ -640,6 +647,20 @@ def _previous_runs(opts: BenchOptions, out: Path | None) -> list[dict[str, Any]]
     if stored != opts.sac.model_dump():
         raise ValueError(f"{out} was made with other SAC settings; resume with the same --sac or a new --out")
     runs: list[dict[str, Any]] = previous.get("runs", [])
+    made_on = (previous.get("stamp") or {}).get("sim_version")
+    for r in runs:
+        sim = r.get("sim_version", made_on)
+        if sim != SIM_VERSION:
+            raise ValueError(
+                f"{out}: {r['variant']} seed {r['seed']} ran on sim calibration {sim}, this sim is "
+                f"{SIM_VERSION}; a benchmark does not mix calibrations: use a new --out"
+            )
+    same = {"episodes": opts.episodes, "trials_per_scenario": opts.trials, "at_episodes": opts.at}
+    differ = [f"{k} {previous.get(k)} (now {v})" for k, v in same.items() if previous.get(k) != v]
+    if differ:
+        raise ValueError(
+            f"{out} was made with other {', '.join(differ)}; resume with the same or a new --out"
+        )
     return runs
 
 

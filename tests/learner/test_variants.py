@@ -240,6 +240,27 @@ def test_bench_learning_takes_sac_settings_and_resumes_only_with_the_same(tmp_pa
     assert res.exit_code == 2 and "other SAC settings" in res.output
 
 
+def test_bench_learning_resumes_only_on_the_same_sim_and_run_lengths(tmp_path: Path) -> None:
+    from hardware.sim.version import SIM_VERSION
+    from ltdom.cli import app
+
+    out = tmp_path / "learning.json"
+    same = {"episodes": 2, "trials_per_scenario": 1, "at_episodes": 600}
+    small = ["--episodes", "2", "--trials", "1", "--seeds", "1", "--variants", "PB"]  # quick if not refused
+    run = {"variant": "PB", "seed": 0}
+    for doc, says in (
+        ({"stamp": {"sim_version": "sim-1"}, "runs": [run]}, "ran on sim calibration sim-1"),
+        ({"stamp": {"sim_version": SIM_VERSION}, "runs": [{**run, "sim_version": "sim-0"}]}, "sim-0"),
+        (
+            {**same, "episodes": 900, "stamp": {"sim_version": SIM_VERSION}, "runs": []},
+            "episodes 900 (now 2)",
+        ),
+    ):
+        out.write_text(json.dumps({"sac": SACConfig().model_dump(), **same, **doc}))
+        res = CliRunner().invoke(app, ["bench", "learning", "--out", str(out), "--resume", *small])
+        assert res.exit_code == 2 and says in res.output, res.output
+
+
 def test_targets_judge_each_comparison_as_the_issue_states_it() -> None:
     objs = ("book", "winter_fabric", "coated_paper", "plastic_paper", "towel", "tshirt", "summer_fabric")
 
