@@ -97,6 +97,11 @@ class OcrEngine:
         self._post = DBPostProcess(
             thresh=0.3, box_thresh=0.5, max_candidates=1000, unclip_ratio=1.6, use_dilation=True
         )
+        # for second chances: blurred or faint text gives the detector's map lower scores everywhere, so
+        # boxes that the defaults drop are kept (a box is only a place to read; what it says is judged alone)
+        self._lenient = DBPostProcess(
+            thresh=0.2, box_thresh=0.35, max_candidates=1000, unclip_ratio=1.6, use_dilation=True
+        )
         self._rec = session(cfg["Rec"]["model_path"])
         meta = self._rec.get_modelmeta().custom_metadata_map
         chars = meta["character"].splitlines()
@@ -109,8 +114,9 @@ class OcrEngine:
         self._fold_cache: dict[str, np.ndarray] = {}
 
     # -- detection
-    def detect(self, image: np.ndarray, max_side: int | None = None) -> list[TextBox]:
-        """Text quadrilaterals (clockwise from top-left) in a BGR image, found at most ``max_side`` pixels."""
+    def detect(self, image: np.ndarray, max_side: int | None = None, lenient: bool = False) -> list[TextBox]:
+        """Text quadrilaterals (clockwise from top-left) in a BGR image, found at most ``max_side`` pixels;
+        ``lenient`` keeps boxes of lower detector scores (soft text)."""
         h, w = image.shape[:2]
         limit = max_side or self.det_max_side
         ratio = min(1.0, limit / max(h, w))
@@ -119,7 +125,7 @@ class OcrEngine:
         x = ((x / 255.0 - 0.5) / 0.5).astype(np.float32).transpose(2, 0, 1)[None]
         with self._lock:
             pred = self._det.run(None, {self._det_input: x})[0]
-        boxes, _ = self._post(pred, (h, w))
+        boxes, _ = (self._lenient if lenient else self._post)(pred, (h, w))
         out = []
         for b in boxes:
             q = _clockwise(np.asarray(b, dtype=np.float32))

@@ -36,8 +36,7 @@ def normalise(text: str) -> str:
     t = t.strip(_STRIP)
     for p in _PREFIXES:
         if t.startswith(p) and len(t) > len(p) and t[len(p)].isdigit():
-            t = t[len(p) :].strip(_STRIP)
-            break
+            return t[len(p) :].strip(_STRIP)
     return t
 
 
@@ -73,6 +72,9 @@ class PageReaderConfig:
     """... enlarged this many times, one after the other while nothing is read: at 2x digits of 7-10 px reach
     the detector's and recogniser's working size (2x alone read 9 more of the stress set's 80 unread visible
     numbers than 1.5x, and 3 fewer; 2.5x doubles the time again)."""
+    lenient_scales: tuple[float, ...] = (1.0, 1.5)
+    """... then, while nothing is read, at these scales with lower detector thresholds: blur and glare lower
+    the detector's scores, so it drops boxes of soft text that the recogniser can still read."""
     margin_edges: float = 0.06
     """A one-character reading is accepted only when at most this share of the ring around it has edges."""
     head_pitches: float = 1.15
@@ -90,6 +92,7 @@ class _View:
     offset: tuple[float, float]  # frame position of the view's origin
     scale: float  # frame pixels per view pixel
     oriented: bool = False  # the stack's layout (region) is known, so text is upright
+    lenient: bool = False  # detect with the lenient thresholds (a second chance)
 
     def to_frame(self, c: tuple[float, float]) -> tuple[float, float]:
         return self.offset[0] + c[0] * self.scale, self.offset[1] + c[1] * self.scale
@@ -119,8 +122,10 @@ class PageReader:
             return unknown("no page-number candidates", elapsed_ms=_ms(t0))
         view = self._view(image, region)
         result = self._pass(view, cands)
-        for scale in self.cfg.second_pass_scales if self.cfg.second_pass else ():
-            bigger = _enhance(view, scale)
+        tries = [(s, False) for s in self.cfg.second_pass_scales]
+        tries += [(s, True) for s in self.cfg.lenient_scales]
+        for scale, lenient in tries if self.cfg.second_pass else ():
+            bigger = _enhance(view, scale, lenient)
             if result.identity is not None or result.conflict or bigger is view:
                 break
             second = self._pass(bigger, cands)
@@ -165,7 +170,7 @@ class PageReader:
     ) -> tuple[list[TextBox], list[TextBox], list[TextBox]]:
         """Boxes that may hold a page number (short ones, styled ones like '- 12 -' or 'p. 12', isolated
         large glyphs), the body's text lines, and every box (to judge what lies beside a candidate)."""
-        boxes = self.engine.detect(view.image, max(view.image.shape[:2]))
+        boxes = self.engine.detect(view.image, max(view.image.shape[:2]), view.lenient)
         boxes = [b for b in boxes if b.height >= self.cfg.min_height_px]
         max_len = max(len(c) for c in cands)
         short = [b for b in boxes if b.width <= b.height * (1.3 + 0.9 * max_len)]
@@ -353,8 +358,8 @@ class _Body:
 
     def pitches_away(self, box: TextBox) -> float:
         """The box centre's distance across the lines from the nearest body line beside it (within three
-        of its heights along the line), in line pitches: both the local pitch (that line to the next one
-        beyond it) and the view's median must say so, the smaller counts. 0 when it cannot be told."""
+        of its heights along the line), in the body's line pitches where it is (that line to the next ones
+        beyond it, see below). 0 when it cannot be told."""
         rel = [(b, *_line_offset(b, box)) for b in self.lines if b is not box]
         rows = sorted(
             (
@@ -367,11 +372,20 @@ class _Body:
         if not rows or self.spacing <= 0:
             return 0.0
         first = rows[0]
-        beyond = [o for o in rows if (o > 0) == (first > 0) and abs(o) - abs(first) >= 0.5 * box.height]
+        side = sorted(abs(o) for o in rows if (o > 0) == (first > 0))
+        # the body's own rows beyond the nearest one (boxes of one row, a row split in two, merged)
+        beyond: list[float] = []
+        for o in side:
+            if o - (beyond[-1] if beyond else abs(first)) >= 0.5 * box.height:
+                beyond.append(o)
         if not beyond:
             return 0.0
-        local = abs(beyond[0]) - abs(first)
-        return abs(first) / max(local, self.spacing)
+        steps = np.diff([abs(first), *beyond[:3]])
+        # the body's pitch right there, from its next rows: the median of three steps (one spurious or missed
+        # row is outvoted), else the larger step (a missed row only makes the number seem nearer: abstain);
+        # the view's median pitch is not used, perspective changes the pitch across a tilted page
+        local = float(np.median(steps)) if len(steps) >= 3 else float(steps.max())
+        return abs(first) / local
 
     def across(self, line: TextBox, box: TextBox) -> bool:
         """Whether a body line lies above or below the box rather than on its own line."""
@@ -546,12 +560,14 @@ def _poly_distance(a: np.ndarray, b: np.ndarray) -> float:
     return max(0.0, d)
 
 
-def _enhance(view: _View, scale: float) -> _View:
+def _enhance(view: _View, scale: float, lenient: bool = False) -> _View:
     """A second chance for small or soft text: the view enlarged ``scale`` times (small views only). Local
     contrast enhancement (CLAHE) was tried as well and read fewer numbers on the independent stress set."""
+    if lenient and scale == 1.0:
+        return _View(view.image, view.offset, view.scale, view.oriented, True)
     if max(view.image.shape[:2]) <= 640 and scale > 1.0:
         out = cv2.resize(view.image, None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
-        return _View(out, view.offset, view.scale / scale, view.oriented)
+        return _View(out, view.offset, view.scale / scale, view.oriented, lenient)
     return view
 
 

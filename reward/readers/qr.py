@@ -136,7 +136,7 @@ class QrReader:
                 # almost always a code partly covered or cut by the frame's edge, which no filter restores)
                 if not got and not codes and self.cfg.deblur and deblurs < self.cfg.deblur_patches:
                     deblurs += 1
-                    got = self._deblurred(gray, quad)
+                    got = self._deblurred(gray, quad, grow)
                 codes += [c for c in got if c.text not in {k.text for k in codes}]
             # what is left of the patch once every decoded code is blanked out: another code, or nothing
             if self._code_like(gray, quad, codes):
@@ -183,10 +183,12 @@ class QrReader:
                 ]
         return []
 
-    def _deblurred(self, gray: np.ndarray, quad: np.ndarray) -> list[Code]:
+    def _deblurred(self, gray: np.ndarray, quad: np.ndarray, grow: float) -> list[Code]:
         """A patch smeared by motion or out of focus: deconvolve a crop around it with each kernel of a short
-        list and decode it at its size and enlarged 2x. A decoded symbol is Reed-Solomon checked, so what
-        deconvolution yields is the code's payload or nothing; the kernels only change which codes decode."""
+        list and decode it at its size, enlarged 2x, and warped square as in ``_warped`` (a steep tilt
+        squeezes the modules one way, which the decoder's own sampling misses once they are blurred). A
+        decoded symbol is Reed-Solomon checked, so what deconvolution yields is the code's payload or
+        nothing; the kernels only change which codes decode."""
         x, y, w, h = cv2.boundingRect(_grow(quad, 1.5))
         x0, y0 = max(0, x), max(0, y)
         crop = gray[y0 : min(gray.shape[0], y + h), x0 : min(gray.shape[1], x + w)]
@@ -205,6 +207,11 @@ class QrReader:
                 if found:
                     off = np.array([x0, y0], np.float32)
                     return [Code(c.text, c.quad + off, c.version, c.micro) for c in found]
+            frame = gray.copy()
+            frame[y0 : y0 + crop.shape[0], x0 : x0 + crop.shape[1]] = sharp
+            warped = self._warped(frame, quad, grow)
+            if warped:
+                return warped
         return []
 
     def _whole_frame_retries(self, gray: np.ndarray) -> list[Code]:

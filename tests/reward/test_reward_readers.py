@@ -244,3 +244,30 @@ def test_a_number_one_pitch_above_the_body_is_body_text(reader: IdentityReader) 
     """A number where the body's first line would be (its words hidden) is not a running head's number."""
     r = reader.read([_page_with_head(1.0, "18", title=False)], pages(["16", "17", "18"]))
     assert r.identity is None, r
+
+
+def _tilted(img: np.ndarray) -> np.ndarray:
+    """The page seen at a slant, its top edge further from the camera: the body's line pitch shrinks towards
+    the top, so the view's median pitch is larger than the pitch where the running head is."""
+    h, w = img.shape[:2]
+    src = np.float32([[0, 0], [w, 0], [w, h], [0, h]])
+    dst = np.float32([[w * 0.2, h * 0.12], [w * 0.8, h * 0.12], [w, h], [0, h]])
+    return cv2.warpPerspective(img, cv2.getPerspectiveTransform(src, dst), (w, h), borderValue=(90, 90, 90))
+
+
+def test_a_running_head_on_a_tilted_page_is_judged_by_the_pitch_where_it_is(reader: IdentityReader) -> None:
+    """Its distance from the body is counted in the body's pitch beside it, not the view's median."""
+    r = reader.read([_tilted(_page_with_head(1.3, "18"))], pages(["16", "17", "18"]))
+    assert r.identity == "18", r
+    r = reader.read([_tilted(_page_with_head(1.0, "18", title=False))], pages(["16", "17", "18"]))
+    assert r.identity is None, r
+
+
+def test_the_lenient_detector_keeps_boxes_of_soft_text(reader: IdentityReader) -> None:
+    """Defocus lowers the detector's scores: the lenient thresholds (a second chance) keep the lines that the
+    defaults drop; on sharp text both find the same boxes."""
+    engine = reader.page.engine
+    sharp = _page_with_head(2.0, "18")
+    assert len(engine.detect(sharp, lenient=True)) == len(engine.detect(sharp))
+    soft = cv2.GaussianBlur(sharp, (0, 0), 3.0)
+    assert len(engine.detect(soft, lenient=True)) > len(engine.detect(soft))
