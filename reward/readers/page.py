@@ -78,8 +78,8 @@ class PageReaderConfig:
     margin_edges: float = 0.06
     """A one-character reading is accepted only when at most this share of the ring around it has edges."""
     head_pitches: float = 1.15
-    """... or its centre lies at least this many of the body's line pitches (centre to centre, measured where
-    it is and over the view) from the nearest body line: a running head or footer sits further from the
+    """... or its centre lies at least this many of the body's line pitches (centre to centre, the body's pitch
+    where it is) from the nearest body line: a running head or footer sits further from the
     body than the body's lines from each other, a number of the body's first or last line one pitch. Box
     centres are steadier than the free space between detector boxes, which their padding eats up."""
     max_short: int = 48
@@ -359,7 +359,8 @@ class _Body:
     def pitches_away(self, box: TextBox) -> float:
         """The box centre's distance across the lines from the nearest body line beside it (within three
         of its heights along the line), in the body's line pitches where it is (that line to the next ones
-        beyond it, see below). 0 when it cannot be told."""
+        beyond it, see below; docs/decisions/0018-running-head-pitch-where-it-is.md). 0 when it cannot be
+        told."""
         rel = [(b, *_line_offset(b, box)) for b in self.lines if b is not box]
         rows = sorted(
             (
